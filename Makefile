@@ -1,0 +1,49 @@
+# icrcage — entry points. Every target that needs Python first runs scripts/bootstrap.sh,
+# which (re)builds .venv/ from environment.lock when it is missing or stale and is a no-op
+# otherwise. See README.md.
+
+SHELL := /bin/bash
+.DEFAULT_GOAL := help
+
+VENV  := .venv
+PY    := $(VENV)/bin/python
+SMK   := $(VENV)/bin/snakemake
+CORES ?= all
+# extra arguments, e.g. make run SNAKEMAKE_ARGS="-n"   /   make test PYTEST_ARGS="-k icr -x"
+SNAKEMAKE_ARGS ?=
+PYTEST_ARGS ?=
+
+.PHONY: help venv run quick test lint bench lock check-lock
+
+help:
+	@echo "make run     set up .venv if needed, then run the whole pipeline (snakemake --cores $(CORES))"
+	@echo "make test    set up .venv if needed, then run the test suite (pytest -q)"
+	@echo "make quick   the pipeline with the small 'quick' experiment"
+	@echo "make lint    snakemake --lint"
+	@echo "make bench   benchmarks/icr_backends.py"
+	@echo "make venv    only set up .venv from environment.lock"
+	@echo "make lock    regenerate environment.lock from pyproject.toml (uv)"
+
+venv:
+	@bash scripts/bootstrap.sh
+
+run: venv
+	$(SMK) --cores $(CORES) $(SNAKEMAKE_ARGS)
+
+quick: venv
+	$(SMK) --cores $(CORES) $(SNAKEMAKE_ARGS) --config overrides="experiment=quick"
+
+test: venv
+	$(PY) -m pytest -q $(PYTEST_ARGS)
+
+lint: venv
+	$(SMK) --lint
+
+bench: venv
+	$(PY) benchmarks/icr_backends.py
+
+lock:
+	@bash scripts/lock.sh
+
+check-lock:
+	@bash scripts/check-lock.sh environment.lock && echo "environment.lock: ok"
