@@ -1,0 +1,496 @@
+"""Compiled (numba) kernels shared by the ICR back-ends.
+
+Sets of elements are rows of bit-packed matrices: element ``j`` of row ``i`` is bit ``j & 63`` of
+word ``j >> 6`` (least significant bit first). Every kernel here is deterministic; the parallel ones
+write disjoint rows only, so their results do not depend on the number of threads.
+
+Numba is imported by this module only; :mod:`icrcage.icr.engine` imports it when an ICR is run.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+try:
+    import numba
+    from numba import njit, prange
+except ImportError as exc:  # pragma: no cover - numba is in the base lock
+    raise ImportError("the ICR engine needs numba: install the project's environment.lock") from exc
+
+U1 = np.uint64(1)
+U63 = np.uint64(63)
+ZERO = np.uint64(0)
+
+
+@njit(inline="always", cache=True)
+def fc_elements(points, normals, a, b, cos2):
+    """Appendix B: every pair of extreme points of elements ``a`` and ``b`` in force closure.
+
+    The expression and its order of operations are those of
+    :func:`icrcage.geometry.force_closure.force_closure_mask`, and they are symmetric in ``a`` and
+    ``b`` bit for bit: ``(p_x - p_y)`` is the exact negation of ``(p_y - p_x)``.
+    """
+    k_a = points.shape[1]
+    d = points.shape[2]
+    for u in range(k_a):
+        for v in range(k_a):
+            s_a = 0.0
+            s_b = 0.0
+            l2 = 0.0
+            for c in range(d):
+                dy = points[b, v, c] - points[a, u, c]
+                dx = points[a, u, c] - points[b, v, c]
+                s_a += dy * normals[a, c]
+                s_b += dx * normals[b, c]
+                l2 += dy * dy
+            if not (s_a * s_a > cos2 * l2 and s_b * s_b > cos2 * l2 and s_a * s_b > 0.0):
+                return False
+    return True
+
+
+@njit(inline="always", cache=True)
+def quality_key(n1, n2):
+    """3 * Q(n1, n2) with alpha = 4/3, as an exact integer: 4 (n1 + n2) - 3 |n1 - n2|."""
+    diff = n1 - n2
+    if diff < 0:
+        diff = -diff
+    return 4 * (n1 + n2) - 3 * diff
+
+
+@njit(inline="always", cache=True)
+def _popcount(x):
+    # SWAR popcount on uint64; numba has no portable intrinsic for it.
+    x = x - ((x >> np.uint64(1)) & np.uint64(0x5555555555555555))
+    x = (x & np.uint64(0x3333333333333333)) + ((x >> np.uint64(2)) & np.uint64(0x3333333333333333))
+    x = (x + (x >> np.uint64(4))) & np.uint64(0x0F0F0F0F0F0F0F0F)
+    return np.int64((x * np.uint64(0x0101010101010101)) >> np.uint64(56))
+
+
+@njit(inline="always", cache=True)
+def _ctz(x):
+    # Index of the lowest set bit of a non-zero uint64.
+    return _popcount((x & (~x + U1)) - U1)
+
+
+@njit(cache=True)
+def popcount_rows(matrix):
+    """(n,) int64 number of set bits per row of an (n, w) uint64 matrix."""
+    n, w = matrix.shape
+    out = np.zeros(n, np.int64)
+    for i in range(n):
+        s = 0
+        for k in range(w):
+            s += _popcount(matrix[i, k])
+        out[i] = s
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# reference back-end: Appendix C as written, single-threaded
+# --------------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def s0_reference(points, normals, degenerate, cos2):
+    """S^0 as a dense bit matrix: every pair i < j tested, the result mirrored.
+
+    Returns
+    -------
+    s0 : (n, ceil(n / 64)) uint64
+    """
+    n = points.shape[0]
+    w = (n + 63) >> 6
+    s0 = np.zeros((n, w), np.uint64)
+    for i in range(n):
+        if degenerate[i]:
+            continue
+        for j in range(i + 1, n):
+            if degenerate[j]:
+                continue
+            if fc_elements(points, normals, i, j, cos2):
+                s0[i, j >> 6] |= U1 << np.uint64(j & 63)
+                s0[j, i >> 6] |= U1 << np.uint64(i & 63)
+    return s0
+
+
+@njit(cache=True)
+def _crs_union(a_ptr, a_word, a_bits, adj_ptr, adj_idx, w):
+    """One step of the A recurrence: A'_i = A_i | OR of A_j over the neighbours j of i (CRS rows)."""
+    n = a_ptr.shape[0] - 1
+    cap = a_ptr[n]
+    for i in range(n):
+        for q in range(adj_ptr[i], adj_ptr[i + 1]):
+            j = adj_idx[q]
+            cap += a_ptr[j + 1] - a_ptr[j]
+    new_ptr = np.zeros(n + 1, np.int64)
+    new_word = np.empty(cap, np.int64)
+    new_bits = np.empty(cap, np.uint64)
+    scratch = np.zeros(w, np.uint64)
+    touched = np.empty(w, np.int64)
+    pos = 0
+    for i in range(n):
+        nt = 0
+        for q in range(adj_ptr[i] - 1, adj_ptr[i + 1]):
+            j = i if q < adj_ptr[i] else adj_idx[q]
+            for p in range(a_ptr[j], a_ptr[j + 1]):
+                wd = a_word[p]
+                if scratch[wd] == ZERO:
+                    touched[nt] = wd
+                    nt += 1
+                scratch[wd] |= a_bits[p]
+        words = np.sort(touched[:nt])
+        for t in range(nt):
+            new_word[pos] = words[t]
+            new_bits[pos] = scratch[words[t]]
+            scratch[words[t]] = ZERO
+            pos += 1
+        new_ptr[i + 1] = pos
+    return new_ptr, new_word[:pos].copy(), new_bits[:pos].copy()
+
+
+@njit(cache=True)
+def _crs_sizes(a_ptr, a_bits):
+    n = a_ptr.shape[0] - 1
+    out = np.zeros(n, np.int64)
+    for i in range(n):
+        s = 0
+        for p in range(a_ptr[i], a_ptr[i + 1]):
+            s += _popcount(a_bits[p])
+        out[i] = s
+    return out
+
+
+@njit(cache=True)
+def reference_find(a_ptr, a_word, a_bits, a_size, s, element_key, paired):
+    """Lines 9-16 of Appendix C: every i < j with A_i a subset of S_j, for one level.
+
+    Updates ``element_key`` (best 3Q per element) and ``paired`` in place.
+
+    Returns
+    -------
+    count, best_key, best_i, best_j : int
+      Pairs found and the best of them (ties: lowest i, then j; -1 when none).
+    """
+    n = a_ptr.shape[0] - 1
+    count = 0
+    best_key = -1
+    best_i = -1
+    best_j = -1
+    for i in range(n - 1):
+        lo = a_ptr[i]
+        hi = a_ptr[i + 1]
+        for j in range(i + 1, n):
+            subset = True
+            for p in range(lo, hi):
+                if a_bits[p] & ~s[j, a_word[p]]:
+                    subset = False
+                    break
+            if subset:
+                count += 1
+                key = quality_key(a_size[i], a_size[j])
+                if key > best_key:
+                    best_key = key
+                    best_i = i
+                    best_j = j
+                if key > element_key[i]:
+                    element_key[i] = key
+                if key > element_key[j]:
+                    element_key[j] = key
+                paired[i] = True
+                paired[j] = True
+    return count, best_key, best_i, best_j
+
+
+@njit(cache=True)
+def reference_update_s(s, adj_ptr, adj_idx):
+    """Lines 22-29 of Appendix C for S: S'_i = S_i & AND of S_j over the neighbours j of i."""
+    n, w = s.shape
+    new_s = s.copy()
+    for i in range(n):
+        for q in range(adj_ptr[i], adj_ptr[i + 1]):
+            j = adj_idx[q]
+            for k in range(w):
+                new_s[i, k] &= s[j, k]
+    return new_s
+
+
+def reference_update_a(a_ptr, a_word, a_bits, adj_ptr, adj_idx, w):
+    """Lines 22-29 of Appendix C for A (CRS rows); also returns the new set sizes."""
+    new_ptr, new_word, new_bits = _crs_union(a_ptr, a_word, a_bits, adj_ptr, adj_idx, w)
+    return new_ptr, new_word, new_bits, _crs_sizes(new_ptr, new_bits)
+
+
+# --------------------------------------------------------------------------------------------
+# cpu back-end: S^0 with conservative pruning, then erosion of the pair matrix
+# --------------------------------------------------------------------------------------------
+
+
+@njit(parallel=True, cache=True)
+def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
+                    blk_centre, blk_radius, blk_axis, blk_half_angle,
+                    theta, margin, nthreads):
+    """Upper triangle (j > i) of S^0 in the engine's element order, pruned block by block.
+
+    A block is the 64 elements of one word. Element ``a`` and block ``Y`` are skipped only when no
+    pair can pass whatever the exact positions inside their bounding spheres and normal cones; every
+    pair that is not skipped is decided by :func:`fc_elements`, so pruning never changes the result.
+
+    Parameters
+    ----------
+    centres, radii : (n, d), (n,) float64
+      Bounding sphere of each element's extreme points.
+    blk_centre, blk_radius : (w, d), (w,) float64
+      Bounding sphere of each block (covering its elements' spheres).
+    blk_axis, blk_half_angle : (w, d), (w,) float64
+      Normal cone of each block (axis and half-angle in radians; pi: no cone).
+    theta, margin : float
+      Friction half-angle and a safety margin in radians.
+    """
+    n = points.shape[0]
+    d = points.shape[2]
+    w = (n + 63) >> 6
+    out = np.zeros((n, w), np.uint64)
+    half_pi = 0.5 * np.pi
+    cos_pair = np.cos(min(np.pi, 2.0 * theta + margin))
+    for t in prange(nthreads):
+        for a in range(t, n, nthreads):
+            if degenerate[a]:
+                continue
+            for blk in range(a >> 6, w):
+                # Normal test: n_a must lie within 2 theta + beta_Y of -axis_Y.
+                dot_n = 0.0
+                for c in range(d):
+                    dot_n -= normals[a, c] * blk_axis[blk, c]
+                limit = 2.0 * theta + blk_half_angle[blk] + margin
+                if limit < np.pi and dot_n < np.cos(limit):
+                    continue
+                # Direction test: the segment between the two spheres must fit in the cones.
+                dist2 = 0.0
+                dot_a = 0.0
+                dot_y = 0.0
+                for c in range(d):
+                    dc = blk_centre[blk, c] - centres[a, c]
+                    dist2 += dc * dc
+                    dot_a += dc * normals[a, c]
+                    dot_y += dc * blk_axis[blk, c]
+                dist = np.sqrt(dist2)
+                reach = radii[a] + blk_radius[blk]
+                if dist > reach * (1.0 + 1e-9):
+                    spread = np.arcsin(min(1.0, reach / dist))
+                    lim_a = theta + spread + margin
+                    if lim_a < half_pi and abs(dot_a) < np.cos(lim_a) * dist:
+                        continue
+                    lim_y = theta + spread + blk_half_angle[blk] + margin
+                    if lim_y < half_pi and abs(dot_y) < np.cos(lim_y) * dist:
+                        continue
+                start = blk << 6
+                if start <= a:
+                    start = a + 1
+                stop = min(n, (blk + 1) << 6)
+                word = ZERO
+                for b in range(start, stop):
+                    if degenerate[b]:
+                        continue
+                    dn = 0.0
+                    for c in range(d):
+                        dn -= normals[a, c] * normals[b, c]
+                    if dn < cos_pair:
+                        continue
+                    if fc_elements(points, normals, a, b, cos2):
+                        word |= U1 << np.uint64(b & 63)
+                out[a, blk] = word
+    return out
+
+
+@njit(cache=True)
+def _transpose64(x):
+    """In-place transpose of a 64 x 64 bit block held in 64 uint64 words (row r, bit c)."""
+    j = 32
+    m = np.uint64(0x00000000FFFFFFFF)
+    while j != 0:
+        uj = np.uint64(j)
+        for k in range(64):
+            if (k & j) == 0:
+                t = ((x[k] >> uj) ^ x[k + j]) & m
+                x[k] ^= t << uj
+                x[k + j] ^= t
+        j >>= 1
+        m ^= m << np.uint64(j)
+
+
+@njit(parallel=True, cache=True)
+def transpose_bits(src, lo, hi, dst, nthreads):
+    """``dst = src^T`` for square bit matrices (n rows, w words, n <= 64 w); dst is overwritten.
+
+    ``lo`` / ``hi`` bound the non-zero words of each source row, so empty tiles are skipped.
+    Each output block-row is written by one thread.
+    """
+    n, w = src.shape
+    for t in prange(nthreads):
+        block = np.empty(64, np.uint64)
+        for yb in range(t, w, nthreads):
+            # Output rows 64*yb .. 64*yb+63 come from word yb of every source row.
+            r0 = yb << 6
+            r1 = min(n, r0 + 64)
+            for r in range(r0, r1):
+                for k in range(w):
+                    dst[r, k] = ZERO
+            for xb in range(w):
+                s0 = xb << 6
+                s1 = min(n, s0 + 64)
+                nonzero = False
+                for r in range(s0, s1):
+                    if lo[r] <= yb < hi[r] and src[r, yb] != ZERO:
+                        nonzero = True
+                        break
+                if not nonzero:
+                    continue
+                for r in range(64):
+                    rr = s0 + r
+                    block[r] = src[rr, yb] if rr < s1 else ZERO
+                _transpose64(block)
+                for r in range(r0, r1):
+                    dst[r, xb] = block[r - r0]
+
+
+@njit(parallel=True, cache=True)
+def erode_rows(src, lo, hi, adj_ptr, adj_idx, dst, dst_lo, dst_hi, nthreads):
+    """``dst_i = src_i & AND of src_j`` over the neighbours j of i, with the non-zero word ranges.
+
+    The neighbourhood includes ``i``: one erosion step by the closed 1-ring along the rows.
+    """
+    n, w = src.shape
+    for t in prange(nthreads):
+        for i in range(t, n, nthreads):
+            a = lo[i]
+            b = hi[i]
+            for q in range(adj_ptr[i], adj_ptr[i + 1]):
+                j = adj_idx[q]
+                if lo[j] > a:
+                    a = lo[j]
+                if hi[j] < b:
+                    b = hi[j]
+            for k in range(w):
+                dst[i, k] = ZERO
+            new_lo = 0
+            new_hi = 0
+            for k in range(a, b):
+                word = src[i, k]
+                for q in range(adj_ptr[i], adj_ptr[i + 1]):
+                    word &= src[adj_idx[q], k]
+                dst[i, k] = word
+                if word != ZERO:
+                    if new_hi == 0:
+                        new_lo = k
+                    new_hi = k + 1
+            dst_lo[i] = new_lo
+            dst_hi[i] = new_hi
+
+
+@njit(parallel=True, cache=True)
+def row_ranges(matrix, lo, hi, nthreads):
+    """Bounds ``[lo_i, hi_i)`` of the non-zero words of each row (0, 0 for an empty row)."""
+    n, w = matrix.shape
+    for t in prange(nthreads):
+        for i in range(t, n, nthreads):
+            a = 0
+            b = 0
+            for k in range(w):
+                if matrix[i, k] != ZERO:
+                    if b == 0:
+                        a = k
+                    b = k + 1
+            lo[i] = a
+            hi[i] = b
+
+
+@njit(parallel=True, cache=True)
+def ball_sizes(active, h, adj_ptr, adj_idx, size_h, size_next, nthreads):
+    """|B_h(i)| and |B_{h+1}(i)| of every active element, by breadth-first search on the graph."""
+    n = active.shape[0]
+    for t in prange(nthreads):
+        stamp = np.full(n, -1, np.int64)
+        queue = np.empty(n, np.int64)
+        for i in range(t, n, nthreads):
+            if not active[i]:
+                continue
+            stamp[i] = i
+            queue[0] = i
+            head = 0
+            tail = 1
+            level_end = 1
+            depth = 0
+            count_h = -1
+            while depth <= h:
+                # Expand one whole layer: afterwards the queue holds the ball of radius depth + 1.
+                while head < level_end:
+                    v = queue[head]
+                    head += 1
+                    for q in range(adj_ptr[v], adj_ptr[v + 1]):
+                        u = adj_idx[q]
+                        if stamp[u] != i:
+                            stamp[u] = i
+                            queue[tail] = u
+                            tail += 1
+                depth += 1
+                level_end = tail
+                if depth == h:
+                    count_h = tail
+                if head == tail:
+                    break  # the component is exhausted: the ball cannot grow any more
+            if h == 0:
+                count_h = 1
+            elif count_h < 0:
+                count_h = tail
+            size_h[i] = count_h
+            size_next[i] = tail
+
+
+@njit(parallel=True, cache=True)
+def scan_pairs(pairs, lo, hi, size, order, element_key, row_count, row_key, row_i, row_j, nthreads):
+    """Per row: number of partners, best partner by (3Q desc, original i asc, original j asc).
+
+    ``order`` maps the engine's element order back to the caller's indices, so that ties are broken
+    on the caller's numbering. Updates ``element_key`` (best 3Q per element) in place.
+    """
+    n = pairs.shape[0]
+    for t in prange(nthreads):
+        for a in range(t, n, nthreads):
+            count = 0
+            bk = -1
+            bi = -1
+            bj = -1
+            na = size[a]
+            oa = order[a]
+            for k in range(lo[a], hi[a]):
+                word = pairs[a, k]
+                while word != ZERO:
+                    bit = _ctz(word)
+                    word &= word - U1
+                    b = (k << 6) + bit
+                    count += 1
+                    key = quality_key(na, size[b])
+                    ob = order[b]
+                    i = oa if oa < ob else ob
+                    j = ob if oa < ob else oa
+                    if key > bk or (key == bk and (i < bi or (i == bi and j < bj))):
+                        bk = key
+                        bi = i
+                        bj = j
+            row_count[a] = count
+            row_key[a] = bk
+            row_i[a] = bi
+            row_j[a] = bj
+            if bk > element_key[oa]:
+                element_key[oa] = bk
+
+
+def set_threads(threads: int) -> int:
+    """Set numba's thread count; returns the number in use."""
+    numba.set_num_threads(int(threads))
+    return numba.get_num_threads()
+
+
+def max_threads() -> int:
+    """Threads numba can use in this process (NUMBA_NUM_THREADS, by default the core count)."""
+    return int(numba.config.NUMBA_NUM_THREADS)

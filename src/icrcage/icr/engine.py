@@ -1,0 +1,342 @@
+"""The iterative ICR algorithm of thesis §3.2: find, at every adjacency distance h, every pair of
+contact regions (balls of radius h in the adjacency graph) that are independent contact regions.
+
+Two back-ends give exactly the same result:
+
+``reference``
+  Appendix C as written: an A matrix in compressed rows (the adjacency sets) and a dense S matrix
+  (the stable sets), both bit-packed, is_subset_of on every pair i < j at every level, the union /
+  intersect recurrences for the next level. Compiled, single-threaded: the oracle of the tests and the
+  baseline of every speed-up.
+``cpu``
+  The fast engine. ``A_i^h`` is a subset of ``S_j^h`` exactly when every pair of ``B_h(i) x B_h(j)``
+  is in S^0, so the level-h pair matrix is the level-(h-1) one eroded once along the rows and once
+  along the columns by the closed 1-ring; the A sets never exist. S^0 is computed with conservative
+  block pruning; rows stay bit-packed, in a locality-preserving element order (Morton order of the
+  centres) so that the partners of an element fall into short runs of words. Multi-threaded.
+
+Results are reported in the caller's element numbering. The best ICR maximises
+``Q(N1, N2) = (N1 + N2)(alpha - |N1 - N2| / (N1 + N2))`` with alpha = 4/3; ties go to the lowest h,
+then i, then j. Q is compared as the exact integer ``3 Q = 4 (N1 + N2) - 3 |N1 - N2|``.
+
+Termination: a level with no ICR ends the run (Appendix C). So does the fixpoint reached on meshes with
+small components, where every paired element's ball has stopped growing: every later level would
+repeat the last one. The result then says ``saturated = True``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import resource
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import UserError
+from ..geometry.force_closure import cos2_of
+from .elements import Elements
+
+log = logging.getLogger("icrcage.icr")
+
+BACKENDS = ("reference", "cpu")
+ALPHA = 4.0 / 3.0
+
+
+def quality(n1, n2):
+    """Q(N1, N2) of §3.2.3 with alpha = 4/3 (float)."""
+    return (4 * (n1 + n2) - 3 * abs(n1 - n2)) / 3.0
+
+
+@dataclass
+class ICRResult:
+    """What one ICR run found.
+
+    Attributes
+    ----------
+    levels : list of dict
+      Per adjacency distance h that has an ICR: ``{"h", "pairs", "best": {"i", "j", "n1", "n2", "q"}}``.
+    best : dict or None
+      The best ICR over all levels: ``{"h", "i", "j", "n1", "n2", "q"}``; None when there is none.
+    element_q : (n,) float64
+      Per element, the best Q of the ICRs centred on it over all levels (0 where there is none).
+    saturated : bool
+      True when the run stopped at the fixpoint rather than at a level without ICR.
+    """
+
+    n: int
+    theta_deg: float
+    backend: str
+    threads: int
+    levels: list = field(default_factory=list)
+    best: dict | None = None
+    element_q: np.ndarray | None = None
+    saturated: bool = False
+    timing_s: dict = field(default_factory=dict)
+    degenerate: int = 0
+    peak_rss_mb: float = 0.0
+
+    def summary(self, elements: Elements) -> dict:
+        """The ``summary.json`` layout: the run's figures plus the grasp (the two region centres)."""
+        best = None
+        if self.best is not None:
+            centres = elements.centres
+            best = dict(self.best)
+            best["contact_1"] = [float(x) for x in centres[best["i"]]]
+            best["contact_2"] = [float(x) for x in centres[best["j"]]]
+        return {
+            "n_triangles": self.n,
+            "theta_deg": self.theta_deg,
+            "backend": self.backend,
+            "threads": self.threads,
+            "levels": self.levels,
+            "best": best,
+            "saturated": self.saturated,
+            "timing_s": self.timing_s,
+            "peak_rss_mb": self.peak_rss_mb,
+            "degenerate_triangles": self.degenerate,
+        }
+
+
+def _peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _level_record(h, count, key, i, j, n1, n2) -> dict:
+    return {"h": int(h), "pairs": int(count),
+            "best": {"i": int(i), "j": int(j), "n1": int(n1), "n2": int(n2), "q": key / 3.0}}
+
+
+def _pick_best(levels: list) -> dict | None:
+    best = None
+    for level in levels:
+        b = level["best"]
+        # Strictly greater: the lowest h wins ties (i, j ties are settled within each level).
+        if best is None or b["q"] > best["q"]:
+            best = {"h": level["h"], **b}
+    return best
+
+
+def _check_threads(threads):
+    from . import _kernels
+
+    available = _kernels.max_threads()
+    if threads is None:
+        threads = available
+    threads = int(threads)
+    if threads < 1:
+        raise UserError(f"threads must be at least 1, got {threads}")
+    if threads > available:
+        raise UserError(
+            f"threads={threads} exceeds the {available} threads this process may use "
+            "(raise NUMBA_NUM_THREADS to allow more)"
+        )
+    return threads
+
+
+def run_icr(elements: Elements, theta_deg: float, backend: str = "cpu", threads: int | None = None,
+            max_levels: int | None = None) -> ICRResult:
+    """Run the iterative ICR algorithm on contact elements.
+
+    Parameters
+    ----------
+    elements : Elements
+      Extreme points, normals and adjacency (see :mod:`icrcage.icr.elements`).
+    theta_deg : float
+      Friction-cone half-angle in degrees, in (0, 90).
+    backend : {"reference", "cpu"}
+      Which engine runs (same result either way).
+    threads : int, optional
+      Threads of the ``cpu`` back-end (default: all that numba may use); ``reference`` uses one.
+    max_levels : int, optional
+      Stop after this many levels (default: until termination).
+
+    Returns
+    -------
+    result : ICRResult
+    """
+    if backend not in BACKENDS:
+        raise UserError(f"unknown ICR backend {backend!r} (choose from {', '.join(BACKENDS)})")
+    try:
+        cos2 = cos2_of(theta_deg)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    threads = 1 if backend == "reference" else _check_threads(threads)
+    from . import _kernels
+
+    _kernels.set_threads(threads)
+    limit = math.inf if max_levels is None else int(max_levels)
+    run = _run_reference if backend == "reference" else _run_cpu
+    t_start = time.perf_counter()
+    levels, element_key, saturated, t_s0 = run(elements, float(theta_deg), cos2, threads, limit)
+    total = time.perf_counter() - t_start
+    element_q = np.where(element_key >= 0, element_key / 3.0, 0.0)
+    return ICRResult(
+        n=elements.n, theta_deg=float(theta_deg), backend=backend, threads=threads, levels=levels,
+        best=_pick_best(levels), element_q=element_q, saturated=bool(saturated),
+        timing_s={"s0": t_s0, "expand": total - t_s0, "total": total},
+        degenerate=int(elements.degenerate.sum()), peak_rss_mb=_peak_rss_mb(),
+    )
+
+
+def _log_level(h, count, key):
+    log.info("level h=%d: %d ICR pairs, best Q %.2f", h, count, key / 3.0)
+
+
+def _run_reference(el: Elements, theta_deg, cos2, threads, limit):
+    from . import _kernels as k
+
+    t0 = time.perf_counter()
+    n = el.n
+    s = k.s0_reference(el.points, el.normals, el.degenerate, cos2)
+    t_s0 = time.perf_counter() - t0
+    w = s.shape[1]
+    ids = np.arange(n, dtype=np.int64)
+    a_ptr, a_word = np.arange(n + 1, dtype=np.int64), ids >> 6
+    a_bits = np.left_shift(np.uint64(1), (ids & 63).astype(np.uint64))
+    a_size = np.ones(n, np.int64)
+    element_key = np.full(n, -1, np.int64)
+    levels, saturated, h = [], False, 0
+    while h < limit:
+        paired = np.zeros(n, bool)
+        count, key, i, j = k.reference_find(a_ptr, a_word, a_bits, a_size, s, element_key, paired)
+        if count == 0:
+            break
+        _log_level(h, count, key)
+        levels.append(_level_record(h, count, key, i, j, a_size[i], a_size[j]))
+        a_ptr, a_word, a_bits, new_size = k.reference_update_a(
+            a_ptr, a_word, a_bits, el.indptr, el.indices, w)
+        if np.array_equal(new_size[paired], a_size[paired]):
+            saturated = True
+            break
+        a_size = new_size
+        s = k.reference_update_s(s, el.indptr, el.indices)
+        h += 1
+    return levels, element_key, saturated, t_s0
+
+
+def locality_order(centres: np.ndarray) -> np.ndarray:
+    """A locality-preserving order of points: ascending Morton (Z-order) code.
+
+    Parameters
+    ----------
+    centres : (n, d) float
+      Point positions, d = 2 or 3.
+
+    Returns
+    -------
+    order : (n,) int64
+      ``order[a]`` is the original index of the a-th point in Morton order (stable on ties).
+    """
+    centres = np.asarray(centres, dtype=np.float64)
+    n, d = centres.shape
+    bits = 63 // d
+    lo = centres.min(axis=0)
+    span = np.maximum(centres.max(axis=0) - lo, np.finfo(float).tiny)
+    q = np.floor((centres - lo) / span * ((1 << bits) - 1)).astype(np.uint64)
+    code = np.zeros(n, dtype=np.uint64)
+    for bit in range(bits - 1, -1, -1):
+        for c in range(d):
+            code = (code << np.uint64(1)) | ((q[:, c] >> np.uint64(bit)) & np.uint64(1))
+    return np.argsort(code, kind="stable").astype(np.int64)
+
+
+def _permuted(el: Elements, order: np.ndarray):
+    """Elements renumbered so that new element a is old element order[a]."""
+    inv = np.empty_like(order)
+    inv[order] = np.arange(order.size)
+    deg = np.diff(el.indptr)[order]
+    indptr = np.concatenate([[0], np.cumsum(deg)]).astype(np.int64)
+    rows = np.repeat(order, deg)
+    offsets = np.arange(indptr[-1]) - np.repeat(indptr[:-1], deg)
+    indices = inv[el.indices[el.indptr[rows] + offsets]]
+    return (np.ascontiguousarray(el.points[order]), np.ascontiguousarray(el.normals[order]),
+            np.ascontiguousarray(el.degenerate[order]), indptr, indices.astype(np.int64))
+
+
+def _block_bounds(points, normals, degenerate):
+    """Bounding spheres and normal cones of elements and of blocks of 64 consecutive elements."""
+    n, _, d = points.shape
+    w = (n + 63) >> 6
+    centres = points.mean(axis=1)
+    radii = np.sqrt(((points - centres[:, None, :]) ** 2).sum(axis=2)).max(axis=1)
+    pad = w * 64 - n
+    good = np.r_[~degenerate, np.zeros(pad, bool)].reshape(w, 64)
+    c = np.r_[centres, np.zeros((pad, d))].reshape(w, 64, d)
+    r = np.r_[radii, np.zeros(pad)].reshape(w, 64)
+    nrm = np.r_[normals, np.zeros((pad, d))].reshape(w, 64, d)
+    count = np.maximum(good.sum(axis=1), 1)
+    blk_centre = (c * good[..., None]).sum(axis=1) / count[:, None]
+    dist = np.sqrt(((c - blk_centre[:, None, :]) ** 2).sum(axis=2)) + r
+    blk_radius = np.where(good, dist, 0.0).max(axis=1)
+    axis = (nrm * good[..., None]).sum(axis=1)
+    length = np.sqrt((axis * axis).sum(axis=1))
+    ok = length > 1e-6
+    blk_axis = np.where(ok[:, None], axis / np.where(ok, length, 1.0)[:, None], 0.0)
+    cosines = np.clip((nrm * blk_axis[:, None, :]).sum(axis=2), -1.0, 1.0)
+    half = np.where(good, np.arccos(cosines), 0.0).max(axis=1)
+    blk_half = np.where(ok, half, np.pi)
+    return (np.ascontiguousarray(centres), radii, np.ascontiguousarray(blk_centre), blk_radius,
+            np.ascontiguousarray(blk_axis), blk_half)
+
+
+#: Angular safety margin of the S^0 pruning (radians): far above float64 rounding of the bounds.
+PRUNE_MARGIN = 1e-6
+
+
+def _run_cpu(el: Elements, theta_deg, cos2, threads, limit):
+    from . import _kernels as k
+
+    t0 = time.perf_counter()
+    n = el.n
+    order = locality_order(el.centres)
+    points, normals, degenerate, adj_ptr, adj_idx = _permuted(el, order)
+    centres, radii, b_centre, b_radius, b_axis, b_half = _block_bounds(points, normals, degenerate)
+    upper = k.s0_upper_pruned(points, normals, degenerate, centres, radii, cos2, b_centre, b_radius,
+                              b_axis, b_half, math.radians(theta_deg), PRUNE_MARGIN, threads)
+    w = upper.shape[1]
+    lo, hi = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    k.row_ranges(upper, lo, hi, threads)
+    pairs = np.empty_like(upper)
+    k.transpose_bits(upper, lo, hi, pairs, threads)
+    np.bitwise_or(pairs, upper, out=pairs)
+    scratch = upper  # reused as the second buffer of the erosion
+    k.row_ranges(pairs, lo, hi, threads)
+    t_s0 = time.perf_counter() - t0
+
+    element_key = np.full(n, -1, np.int64)
+    size_h, size_next = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    row_count, row_key = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    row_i, row_j = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    s_lo, s_hi = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    inv = np.empty_like(order)
+    inv[order] = np.arange(n)
+    levels, saturated, h = [], False, 0
+    while h < limit:
+        active = hi > lo
+        k.ball_sizes(active, h, adj_ptr, adj_idx, size_h, size_next, threads)
+        k.scan_pairs(pairs, lo, hi, size_h, order, element_key, row_count, row_key, row_i, row_j,
+                     threads)
+        count = int(row_count.sum()) // 2
+        if count == 0:
+            break
+        key = int(row_key.max())
+        cand = np.flatnonzero(row_key == key)
+        pick = cand[np.lexsort((row_j[cand], row_i[cand]))[0]]
+        i, j = int(row_i[pick]), int(row_j[pick])
+        _log_level(h, count, key)
+        levels.append(_level_record(h, count, key, i, j, size_h[inv[i]], size_h[inv[j]]))
+        if np.array_equal(size_next[active], size_h[active]):
+            saturated = True
+            break
+        # P_{h+1} = E (E P_h)^T, E = erosion of the rows by the closed 1-ring.
+        k.erode_rows(pairs, lo, hi, adj_ptr, adj_idx, scratch, s_lo, s_hi, threads)
+        k.transpose_bits(scratch, s_lo, s_hi, pairs, threads)
+        k.row_ranges(pairs, lo, hi, threads)
+        k.erode_rows(pairs, lo, hi, adj_ptr, adj_idx, scratch, s_lo, s_hi, threads)
+        pairs, scratch = scratch, pairs
+        lo, hi, s_lo, s_hi = s_lo, s_hi, lo, hi
+        h += 1
+    del w
+    return levels, element_key, saturated, t_s0
