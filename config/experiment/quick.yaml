@@ -1,0 +1,17 @@
+# @package _global_
+# The paper's DAG on small inputs (a few minutes on 2 cores): sphere_s, sphere_m and banana
+# remeshed to 2000 triangles, thetas 10 and 20, one repeat.
+defaults:
+  - override /mesh: quick
+
+name: quick
+icr:
+  thetas: [10, 20]
+  timing:
+    repeats: 1
+report:
+  tables:
+    table1:
+      objects: [banana]
+    table2:
+      objects: [sphere_s, sphere_m]

@@ -1,0 +1,275 @@
+"""The pipeline's configuration: one Hydra tree in the repository's ``config/`` folder.
+
+``compose(overrides)`` composes it with Hydra's compose API (the defaults list of
+``config/config.yaml``, an experiment preset, then ``key=value`` overrides) and returns plain builtin
+types, validated. The Snakefile composes it once; each stage CLI composes the same tree itself, so
+``icrcage <stage> key=value ...`` runs a stage alone on the same configuration.
+
+Hydra and OmegaConf are imported when a tree is composed, so importing this module stays cheap.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import shlex
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+from icrcage.errors import UserError
+
+#: The sections of the tree, one per stage.
+STAGES = ("mesh", "icr", "report", "tracking")
+#: Backends of the ICR engine (``icrcage icr --backend``).
+BACKENDS = ("reference", "cpu")
+#: Environment variable naming the config folder (the Snakefile sets it for its jobs).
+ENV_CONFIG_DIR = "ICRCAGE_CONFIG_DIR"
+
+_VARIANT = re.compile(r"^(?P<backend>[A-Za-z0-9_]+)-t(?P<threads>-?[0-9]+)$")
+
+
+def config_dir() -> Path:
+    """The folder holding ``config.yaml``.
+
+    ``$ICRCAGE_CONFIG_DIR`` when set, else the repository's ``config/`` (next to ``src/``), else
+    ``./config``.
+    """
+    env = os.environ.get(ENV_CONFIG_DIR)
+    if env:
+        return Path(env).resolve()
+    repo = Path(__file__).resolve().parents[2] / "config"
+    if (repo / "config.yaml").is_file():
+        return repo
+    return (Path.cwd() / "config").resolve()
+
+
+def split_overrides(text: str | None) -> list[str]:
+    """Split a command-line override string (``"experiment=quick icr.thetas=[10,20]"``) with shlex."""
+    if not text:
+        return []
+    try:
+        return shlex.split(text)
+    except ValueError as exc:
+        raise UserError(f"overrides {text!r}: {exc}") from None
+
+
+def compose(overrides: Iterable[str] = (), config_dir: str | os.PathLike | None = None) -> dict:
+    """Compose the tree with Hydra, apply ``overrides``, validate, return plain builtin types.
+
+    Raises :class:`UserError` (one line) for an unknown experiment or option, an unknown key, a bad
+    override, and impossible values (see :func:`validate`).
+    """
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.errors import HydraException, MissingConfigException
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    overrides = [str(o) for o in overrides]
+    root = Path(config_dir).resolve() if config_dir is not None else globals()["config_dir"]()
+    if not (root / "config.yaml").is_file():
+        raise UserError(f"{root}: no config.yaml (set {ENV_CONFIG_DIR} to the config folder)")
+    try:
+        with initialize_config_dir(config_dir=str(root), version_base=None, job_name="icrcage"):
+            cfg = hydra_compose(config_name="config", overrides=overrides)
+        data = OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
+    except MissingConfigException as exc:
+        raise UserError(_missing_option_message(root, exc)) from None
+    except (HydraException, OmegaConfBaseException) as exc:
+        raise UserError(f"config: {_one_line(exc)}") from None
+    validate(data)
+    return data
+
+
+def stage(cfg: Mapping[str, Any], name: str) -> dict:
+    """The section of one stage (``mesh``, ``icr``, ``report``, ``tracking``) as a plain dict."""
+    if name not in STAGES:
+        raise UserError(f"unknown stage section {name!r} (choose from: {', '.join(STAGES)})")
+    try:
+        return dict(cfg[name])
+    except KeyError:
+        raise UserError(f"config: no section {name!r}") from None
+
+
+# --------------------------------------------------------------------------------------------
+# ICR variants ("<backend>-t<threads>") and theta folder names
+
+
+def variant_name(backend: str, threads: int) -> str:
+    """``("cpu", 2)`` -> ``"cpu-t2"``."""
+    return f"{backend}-t{int(threads)}"
+
+
+def parse_variant(variant: str) -> tuple[str, int]:
+    """``"cpu-t2"`` -> ``("cpu", 2)``; raises UserError for a malformed or impossible variant."""
+    match = _VARIANT.match(str(variant))
+    if not match:
+        raise UserError(f"icr variant {variant!r}: expected '<backend>-t<threads>', e.g. 'cpu-t2'")
+    backend, threads = match["backend"], int(match["threads"])
+    _check_backend(backend, f"icr variant {variant!r}")
+    _check_threads(threads, f"icr variant {variant!r}")
+    return backend, threads
+
+
+def main_variant(icr: Mapping[str, Any]) -> str:
+    """The variant whose results feed the figures: ``<icr.backend>-t<icr.threads>``."""
+    return variant_name(icr["backend"], icr["threads"])
+
+
+def icr_variants(icr: Mapping[str, Any]) -> list[str]:
+    """Every variant run per object and theta: the main one, then the timed ones (no duplicates)."""
+    out = [main_variant(icr)]
+    for v in icr["timing"]["backends"]:
+        if v not in out:
+            out.append(v)
+    return out
+
+
+def theta_label(theta: float) -> str:
+    """Folder label of a theta: ``20`` -> ``"20"``, ``12.5`` -> ``"12.5"`` (``theta<label>``)."""
+    theta = float(theta)
+    return str(int(theta)) if theta.is_integer() else f"{theta:g}"
+
+
+# --------------------------------------------------------------------------------------------
+# Hydra overrides that reproduce a (narrowed) section
+
+
+def to_overrides(prefix: str, section: Mapping[str, Any]) -> list[str]:
+    """Hydra overrides (``++prefix.key=value``, one per leaf) that set ``section`` under ``prefix``.
+
+    A Snakemake rule passes these to a stage CLI, so the command line carries exactly the values
+    the job depends on (and Snakemake's params trigger reruns the job when one of them changes).
+    Dicts are expanded key by key; lists and scalars are leaves.
+    """
+    out: list[str] = []
+    for key, value in section.items():
+        path = f"{prefix}.{key}"
+        if isinstance(value, Mapping) and value:
+            out.extend(to_overrides(path, value))
+        else:
+            out.append(f"++{path}={_hydra_value(value)}")
+    return out
+
+
+def _hydra_value(value: Any) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, str):
+        if re.fullmatch(r"[A-Za-z_/.][A-Za-z0-9_\-/.:]*", value) and value.lower() not in (
+            "null",
+            "true",
+            "false",
+            "nan",
+            "inf",
+        ):
+            return value
+        return "'" + value.replace("\\", "\\\\").replace("'", "\\'") + "'"
+    if isinstance(value, Mapping):
+        return "{" + ",".join(f"{k}:{_hydra_value(v)}" for k, v in value.items()) + "}"
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(_hydra_value(v) for v in value) + "]"
+    raise UserError(f"config: cannot write {value!r} as a Hydra override")
+
+
+# --------------------------------------------------------------------------------------------
+# Validation
+
+
+def validate(cfg: Mapping[str, Any]) -> None:
+    """Raise UserError (one line) for an impossible value; return None when the tree is usable."""
+    for name in STAGES:
+        if not isinstance(cfg.get(name), Mapping):
+            raise UserError(f"config: section {name!r} is missing")
+    icr = cfg["icr"]
+    thetas = icr.get("thetas")
+    if not isinstance(thetas, (list, tuple)) or not thetas:
+        raise UserError(f"icr.thetas={thetas!r}: expected a non-empty list of angles in degrees")
+    for t in thetas:
+        _check_theta(t, "icr.thetas")
+    if len({theta_label(t) for t in thetas}) != len(thetas):
+        raise UserError(f"icr.thetas={list(thetas)}: an angle is listed twice")
+    _check_backend(icr.get("backend"), "icr.backend")
+    _check_threads(icr.get("threads"), "icr.threads")
+    timing = icr.get("timing") or {}
+    backends = timing.get("backends")
+    if not isinstance(backends, (list, tuple)):
+        raise UserError(f"icr.timing.backends={backends!r}: expected a list like [cpu-t1, cpu-t2]")
+    for v in backends:
+        parse_variant(v)
+    repeats = timing.get("repeats")
+    if not _is_int(repeats) or repeats < 1:
+        raise UserError(f"icr.timing.repeats={repeats!r}: must be an integer >= 1")
+    objects = icr.get("objects")
+    if objects is not None and (
+        not isinstance(objects, (list, tuple)) or not all(isinstance(o, str) for o in objects)
+    ):
+        raise UserError(f"icr.objects={objects!r}: expected null (every object) or a list of names")
+    ft = icr.get("figure_theta")
+    _check_theta(ft, "icr.figure_theta")
+    if theta_label(ft) not in {theta_label(t) for t in thetas}:
+        raise UserError(f"icr.figure_theta={ft}: must be one of icr.thetas={list(thetas)}")
+
+    mesh = cfg["mesh"]
+    tf = mesh.get("target_faces")
+    if not _is_int(tf) or tf < 4:
+        raise UserError(f"mesh.target_faces={tf!r}: must be an integer >= 4")
+    mcf = mesh.get("min_component_fraction")
+    if not _is_number(mcf) or not 0 <= mcf < 1:
+        raise UserError(f"mesh.min_component_fraction={mcf!r}: must be in [0, 1)")
+    if not isinstance(mesh.get("objects") or {}, Mapping):
+        raise UserError("mesh.objects: expected a mapping name -> {source: ...}")
+
+    tracking = cfg["tracking"]
+    for key in ("uri", "artifacts", "experiment"):
+        if not isinstance(tracking.get(key), str) or not tracking[key]:
+            raise UserError(f"tracking.{key}={tracking.get(key)!r}: must be a non-empty string")
+
+
+def _is_int(x: Any) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def _is_number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _check_theta(theta: Any, key: str) -> None:
+    if not _is_number(theta) or not 0 < theta < 90:
+        raise UserError(f"{key}: theta={theta!r} is outside (0, 90) degrees")
+
+
+def _check_threads(threads: Any, key: str) -> None:
+    if not _is_int(threads) or threads < 1:
+        raise UserError(f"{key}: threads={threads!r} must be an integer >= 1")
+
+
+def _check_backend(backend: Any, key: str) -> None:
+    if backend not in BACKENDS:
+        raise UserError(f"{key}: unknown backend {backend!r} (choose from: {', '.join(BACKENDS)})")
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    # OmegaConf appends "full_key: ... object_type=..." context; keep the first sentence(s).
+    text = re.sub(r"\s*full_key:.*$", "", text)
+    return text or type(exc).__name__
+
+
+def _missing_option_message(root: Path, exc: BaseException) -> str:
+    """'unknown experiment 'foo' (choose from: paper, quick)' from Hydra's MissingConfigException."""
+    msg = _one_line(exc)
+    match = re.search(r"Could not find '(?P<group>[\w/]+)/(?P<option>[^']+)'", msg)
+    if match:
+        group, option = match["group"], match["option"]
+        folder = root / group
+        known = sorted(p.stem for p in folder.glob("*.yaml")) if folder.is_dir() else []
+        choices = f" (choose from: {', '.join(known)})" if known else ""
+        return f"unknown {group.replace('/', '.')} {option!r}{choices}"
+    return f"config: {msg}"
