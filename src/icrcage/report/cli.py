@@ -1,0 +1,139 @@
+"""Command line of the report stage: ``icrcage tables`` and ``icrcage figures``.
+
+``main(["tables", ...])`` / ``main(["figures", ...])`` (the top-level ``icrcage`` command hands its
+arguments here, subcommand first); ``tables_main`` and ``figures_main`` take the arguments after
+the subcommand. Trailing ``key=value`` arguments are config overrides (Hydra syntax, e.g.
+``report.figures.dpi=150``), composed by :mod:`icrcage.config`; the ``report`` section is merged
+over :data:`icrcage.report.published.DEFAULT_REPORT_CFG`. Bad inputs print ``error: <message>``
+on one line and return 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+from typing import Any, Sequence
+
+from icrcage.errors import UserError
+from icrcage.report.published import report_cfg
+
+log = logging.getLogger("icrcage.report")
+
+
+def _parse_value(text: str) -> Any:
+    try:
+        import yaml
+    except ImportError:  # pragma: no cover - PyYAML comes with hydra-core
+        return text
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+
+
+def _apply_overrides(overrides: Sequence[str]) -> dict[str, Any]:
+    """``report.a.b=value`` overrides as a nested dict of the report section (without Hydra)."""
+    section: dict[str, Any] = {}
+    for item in overrides:
+        key, _, value = item.partition("=")
+        parts = key.strip().lstrip("+~").split(".")
+        if parts[0] != "report" or len(parts) < 2:
+            log.debug("override %r is not for the report section; ignored", item)
+            continue
+        node = section
+        for part in parts[1:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = _parse_value(value)
+    return section
+
+
+def load_cfg(overrides: Sequence[str]) -> dict[str, Any]:
+    """The effective report settings for these ``key=value`` overrides."""
+    for item in overrides:
+        if "=" not in item or item.startswith("="):
+            raise UserError(f"{item!r}: expected a config override key=value")
+    try:
+        from icrcage.config import compose, stage
+    except ImportError:  # config module not available: defaults plus the report.* overrides
+        return report_cfg(_apply_overrides(overrides))
+    cfg = compose(list(overrides))
+    try:
+        section = stage(cfg, "report")
+    except KeyError:
+        section = {}
+    return report_cfg(section or {})
+
+
+def _setup_logging() -> None:
+    if not logging.getLogger().handlers:
+        logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+
+
+def _run(fn, argv: Sequence[str]) -> int:
+    _setup_logging()
+    try:
+        fn(list(argv))
+    except UserError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def _tables(argv: list[str]) -> None:
+    from icrcage.report.tables import make_tables
+
+    p = argparse.ArgumentParser(prog="icrcage tables",
+                                description="Tables 1 and 2 (CSV + Markdown) from the ICR summaries.")
+    p.add_argument("--summaries", type=Path, default=Path("results/icr"),
+                   help="root of <object>/theta<θ>/<variant>/summary.json (default: results/icr)")
+    p.add_argument("--out", type=Path, default=Path("results/tables"),
+                   help="output folder for table1.csv/.md, table2.csv/.md (default: results/tables)")
+    p.add_argument("--meshes", type=Path, default=None,
+                   help="processed meshes folder (<object>.ply): check the summaries' triangle counts")
+    p.add_argument("overrides", nargs="*", metavar="key=value", help="config overrides")
+    args = p.parse_args(argv)
+    cfg = load_cfg(args.overrides)
+    make_tables(args.summaries, args.out, cfg, meshes_dir=args.meshes)
+
+
+def _figures(argv: list[str]) -> None:
+    from icrcage.report.figures import make_figures
+
+    p = argparse.ArgumentParser(prog="icrcage figures",
+                                description="Figures 8 and 9 (PNG) for one object's ICR output.")
+    p.add_argument("--object", required=True, dest="name", help="object name (used in the file names)")
+    p.add_argument("--mesh", required=True, type=Path, help="the processed mesh PLY the ICR ran on")
+    p.add_argument("--icr", required=True, type=Path,
+                   help="ICR output folder (summary.json, element_q.npz[, regions.npz])")
+    p.add_argument("--out", type=Path, default=Path("results/figures"),
+                   help="output folder for fig8_<object>.png, fig9_<object>.png (default: results/figures)")
+    p.add_argument("overrides", nargs="*", metavar="key=value", help="config overrides")
+    args = p.parse_args(argv)
+    cfg = load_cfg(args.overrides)
+    make_figures(args.name, args.mesh, args.icr, args.out, cfg)
+
+
+def tables_main(argv: Sequence[str] | None = None) -> int:
+    """``icrcage tables`` with the arguments after the subcommand; returns the exit status."""
+    return _run(_tables, sys.argv[1:] if argv is None else argv)
+
+
+def figures_main(argv: Sequence[str] | None = None) -> int:
+    """``icrcage figures`` with the arguments after the subcommand; returns the exit status."""
+    return _run(_figures, sys.argv[1:] if argv is None else argv)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Dispatch ``tables ...`` or ``figures ...``; returns the exit status (0, or 2 on bad input)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    commands = {"tables": tables_main, "figures": figures_main}
+    if not argv or argv[0] not in commands:
+        print("usage: icrcage {tables,figures} ...", file=sys.stderr)
+        return 2
+    return commands[argv[0]](argv[1:])
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

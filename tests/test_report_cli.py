@@ -1,0 +1,105 @@
+"""``icrcage tables`` / ``icrcage figures`` through ``icrcage.report.cli.main``."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+import trimesh
+
+from icrcage.report import cli
+from test_report_figures import png_size, write_icr_dir
+from test_report_tables import write_summary
+
+
+@pytest.fixture
+def no_hydra(monkeypatch):
+    """Make ``import icrcage.config`` fail: the CLI falls back to defaults + report.* overrides."""
+    monkeypatch.setitem(sys.modules, "icrcage.config", None)
+
+
+def one_error_line(capsys) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    errors = [ln for ln in err if ln.startswith("error: ")]
+    assert len(errors) == 1, err
+    return errors[0]
+
+
+def test_tables_cli_writes_four_files(tmp_path):
+    root, out = tmp_path / "icr", tmp_path / "tables"
+    write_summary(root, "sphere_s", 20, "reference-t1", total=2.0)
+    write_summary(root, "sphere_s", 20, "cpu-t2", total=1.0)
+    write_summary(root, "banana", 20, "reference-t1", n_tri=20000)
+    assert cli.main(["tables", "--summaries", str(root), "--out", str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["table1.csv", "table1.md", "table2.csv", "table2.md"]
+    t2 = pd.read_csv(out / "table2.csv", keep_default_na=False)
+    assert float(t2.loc[0, "speedup_cpu_t2"]) == pytest.approx(2.0)
+
+
+def test_tables_cli_hydra_override(tmp_path):
+    """Overrides go through icrcage.config.compose (the repository's config tree)."""
+    root, out = tmp_path / "icr", tmp_path / "tables"
+    write_summary(root, "sphere_s", 20, "reference-t1")
+    write_summary(root, "banana", 20, "reference-t1", n_tri=20000)
+    code = cli.main(["tables", "--summaries", str(root), "--out", str(out),
+                     "report.tables.table2.objects=[sphere_s,banana]"])
+    assert code == 0
+    assert sorted(pd.read_csv(out / "table2.csv")["object"]) == ["banana", "sphere_s"]
+    assert len(pd.read_csv(out / "table1.csv")) == 0
+
+
+def test_tables_cli_fallback_overrides(tmp_path, no_hydra):
+    root, out = tmp_path / "icr", tmp_path / "tables"
+    write_summary(root, "sphere_s", 20, "reference-t1")
+    code = cli.main(["tables", "--summaries", str(root), "--out", str(out),
+                     "report.tables.table2.title=Spheres", "icr.thetas=[10]"])
+    assert code == 0
+    assert (out / "table2.md").read_text().startswith("# Table 2 (regenerated): Spheres")
+
+
+def test_apply_overrides_parses_values():
+    section = cli._apply_overrides(["report.figures.dpi=150", "report.analogues.banana=null",
+                                    "++report.tables.table2.objects=[a,b]", "mesh.x=1"])
+    assert section == {"figures": {"dpi": 150}, "analogues": {"banana": None},
+                       "tables": {"table2": {"objects": ["a", "b"]}}}
+
+
+def test_tables_cli_bad_inputs(tmp_path, capsys):
+    assert cli.main(["tables", "--summaries", str(tmp_path / "missing"), "--out", str(tmp_path / "o")]) == 2
+    assert "missing" in one_error_line(capsys)
+    root = tmp_path / "icr"
+    path = write_summary(root, "sphere_s", 20, "reference-t1")
+    path.write_text("{")
+    assert cli.main(["tables", "--summaries", str(root), "--out", str(tmp_path / "o")]) == 2
+    assert one_error_line(capsys).startswith(f"error: {path}: not valid JSON")
+    assert cli.main(["tables", "--summaries", str(root), "notanoverride"]) == 2
+    assert "key=value" in one_error_line(capsys)
+    assert not (tmp_path / "o").exists()
+
+
+def test_figures_cli(tmp_path, capsys):
+    mesh = trimesh.creation.icosphere(subdivisions=2)
+    v, f = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+    ply = tmp_path / "sphere_s.ply"
+    trimesh.Trimesh(v, f, process=False).export(ply)
+    write_icr_dir(tmp_path / "icr", v, f, regions=True)
+    out = tmp_path / "figures"
+    args = ["figures", "--object", "sphere_s", "--mesh", str(ply), "--icr", str(tmp_path / "icr"),
+            "--out", str(out), "report.figures.width_px=500", "report.figures.height_px=250",
+            "report.figures.dpi=50"]
+    assert cli.main(args) == 0
+    assert png_size(out / "fig8_sphere_s.png") == (500, 250)
+    assert png_size(out / "fig9_sphere_s.png") == (500, 250)
+    (tmp_path / "icr" / "summary.json").write_text(json.dumps({"n_triangles": 1}))
+    assert cli.main(args) == 2
+    assert "summary.json: not an ICR summary" in one_error_line(capsys)
+
+
+def test_usage(capsys):
+    assert cli.main([]) == 2
+    assert cli.main(["nope"]) == 2
+    with pytest.raises(SystemExit):
+        cli.main(["figures", "--help"])
