@@ -1,0 +1,99 @@
+"""``icrcage <stage> ...``: the pipeline's command line, one sub-command per stage.
+
+Each stage's own CLI parses the rest of the arguments; this module only dispatches (importing a
+stage's module when it is called), sets up logging and turns a :class:`~icrcage.errors.UserError`
+into one line ``error: <message>`` on stderr with exit status 2.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import sys
+from collections.abc import Sequence
+
+from icrcage import __version__
+from icrcage.errors import UserError
+
+#: stage -> (module whose ``main(argv) -> int`` runs it, argv prefix, one-line description)
+STAGES: dict[str, tuple[str, tuple[str, ...], str]] = {
+    "mesh": (
+        "icrcage.mesh.cli",
+        (),
+        "prepare the objects' meshes: results/meshes/<object>.ply + .json  [key=value ...]",
+    ),
+    "icr": (
+        "icrcage.icr.cli",
+        (),
+        "compute the ICRs of one mesh: icr MESH --theta DEG [--backend B] [--threads N] [--out DIR]",
+    ),
+    "tables": (
+        "icrcage.report.cli",
+        ("tables",),
+        "regenerate tables 1 and 2 from ICR summaries: --summaries DIR --out DIR [key=value ...]",
+    ),
+    "figures": (
+        "icrcage.report.cli",
+        ("figures",),
+        "draw figures 8 and 9 of one object: --object NAME --mesh PLY --icr DIR --out DIR",
+    ),
+}
+
+LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
+
+
+def usage() -> str:
+    width = max(len(s) for s in STAGES)
+    lines = [
+        "usage: icrcage <stage> [args ...]",
+        "",
+        "Regenerate the tables and figures of the ICR thesis, one stage at a time (the Snakefile runs",
+        "them all). Stages read the Hydra tree in config/; pass key=value overrides, e.g.",
+        "experiment=quick icr.thetas=[10,20].",
+        "",
+        "stages:",
+    ]
+    lines += [f"  {name:<{width}}  {desc}" for name, (_, _, desc) in STAGES.items()]
+    lines += ["", "icrcage <stage> --help shows a stage's arguments."]
+    return "\n".join(lines)
+
+
+def setup_logging(level: int = logging.INFO) -> None:
+    """INFO and above to stderr, short format; idempotent."""
+    root = logging.getLogger()
+    if not any(getattr(h, "_icrcage", False) for h in root.handlers):
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter(LOG_FORMAT, datefmt="%H:%M:%S"))
+        handler._icrcage = True  # type: ignore[attr-defined]
+        root.addHandler(handler)
+    root.setLevel(level)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or args[0] in ("-h", "--help", "help"):
+        print(usage())
+        return 0 if args else 2
+    if args[0] in ("-V", "--version"):
+        print(f"icrcage {__version__}")
+        return 0
+    name, rest = args[0], args[1:]
+    if name not in STAGES:
+        print(f"error: unknown stage {name!r} (choose from: {', '.join(STAGES)})", file=sys.stderr)
+        return 2
+    module_name, prefix, _ = STAGES[name]
+    setup_logging()
+    try:
+        module = importlib.import_module(module_name)
+        code = module.main([*prefix, *rest])
+    except UserError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+    return int(code or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

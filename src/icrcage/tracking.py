@@ -1,0 +1,383 @@
+"""MLflow tracking of the pipeline: one parent run per pipeline invocation, one run per stage job.
+
+Every stage CLI wraps its work in :func:`stage_run`::
+
+    from icrcage.tracking import stage_run
+
+    with stage_run("mesh", params=section, tracking=cfg["tracking"]) as run:
+        ...
+        run.log_metrics({"faces": 2000})
+        run.log_artifact("results/meshes/banana.ply")
+
+Where the run goes:
+
+* the tracking URI is ``$MLFLOW_TRACKING_URI`` when set, else ``tracking.uri`` of the config
+  (default ``sqlite:///results/mlflow.db``); a relative SQLite path is made absolute and given a
+  busy timeout (``?timeout=60``), so concurrent jobs wait for the database lock instead of failing
+  with "database is locked";
+* when ``$ICRCAGE_PARENT_RUN_ID`` is set (the Snakefile sets it for its jobs) the stage run is nested
+  under that run, in its experiment; otherwise it is a top-level run of experiment
+  ``tracking.experiment`` (created with its artifacts under ``tracking.artifacts``);
+* ``$ICRCAGE_TRACKING=0`` (or ``tracking.enabled: false``) turns tracking off: the run object then
+  logs nothing.
+
+The Snakefile creates the database, the experiment and the parent run once, in the main process,
+before any job starts (:func:`start_parent_run`), and closes the parent run with
+:func:`end_parent_run`. MLflow is imported only when a run is opened.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import os
+import random
+import time
+from collections.abc import Callable, Iterator, Mapping
+from pathlib import Path
+from typing import Any, TypeVar
+from urllib.parse import parse_qsl, urlencode
+
+#: Parent run id for nested stage runs (set by the Snakefile for its jobs).
+ENV_PARENT = "ICRCAGE_PARENT_RUN_ID"
+#: ``0``/``false``/``off`` turns tracking off.
+ENV_ENABLED = "ICRCAGE_TRACKING"
+#: MLflow's own variable; overrides ``tracking.uri``.
+ENV_URI = "MLFLOW_TRACKING_URI"
+
+#: SQLite busy timeout (seconds) added to SQLite tracking URIs that do not set one.
+SQLITE_TIMEOUT_S = 60
+#: How long a tracking call is retried on a transient "database is locked" error.
+RETRY_FOR_S = 120.0
+
+#: The defaults of config/tracking/default.yaml, used when a caller passes no section and the
+#: config file cannot be read.
+DEFAULTS = {
+    "enabled": True,
+    "uri": "sqlite:///results/mlflow.db",
+    "artifacts": "results/mlruns",
+    "experiment": "icrcage",
+}
+
+_MAX_PARAM_CHARS = 6000  # MLflow's limit on a param value
+_log = logging.getLogger(__name__)
+T = TypeVar("T")
+
+
+# --------------------------------------------------------------------------------------------
+# Settings
+
+
+def settings(tracking: Mapping[str, Any] | None = None) -> dict:
+    """The tracking section to use: ``tracking`` or config/tracking/default.yaml, plus environment."""
+    if tracking is None:
+        tracking = _default_section()
+    out = {**DEFAULTS, **dict(tracking)}
+    env_enabled = os.environ.get(ENV_ENABLED)
+    if env_enabled is not None and env_enabled.strip().lower() in ("0", "false", "off", "no"):
+        out["enabled"] = False
+    out["uri"] = tracking_uri(out)
+    return out
+
+
+def tracking_uri(tracking: Mapping[str, Any] | None = None) -> str:
+    """``$MLFLOW_TRACKING_URI`` or ``tracking.uri``; SQLite paths absolute, with a busy timeout."""
+    uri = os.environ.get(ENV_URI) or (tracking or DEFAULTS).get("uri") or DEFAULTS["uri"]
+    return normalize_uri(uri)
+
+
+def normalize_uri(uri: str) -> str:
+    """Make a ``sqlite:///relative.db`` URI absolute (from the current folder) and add a timeout."""
+    prefix = "sqlite:///"
+    if not uri.startswith(prefix):
+        return uri
+    rest = uri[len(prefix) :]
+    path, _, query = rest.partition("?")
+    if path and path != ":memory:" and not path.startswith("/"):
+        path = str((Path.cwd() / path).resolve())
+    params = dict(parse_qsl(query))
+    params.setdefault("timeout", str(SQLITE_TIMEOUT_S))
+    return f"sqlite:///{path}?{urlencode(params)}"
+
+
+def enabled(tracking: Mapping[str, Any] | None = None) -> bool:
+    return bool(settings(tracking)["enabled"])
+
+
+def _default_section() -> dict:
+    try:
+        import yaml
+
+        from icrcage.config import config_dir
+
+        path = config_dir() / "tracking" / "default.yaml"
+        with open(path, encoding="utf-8") as fh:
+            data = yaml.safe_load(fh) or {}
+        return {k: v for k, v in data.items() if k in DEFAULTS}
+    except (OSError, ImportError, ValueError):
+        return dict(DEFAULTS)
+
+
+# --------------------------------------------------------------------------------------------
+# MLflow access (lazy import, quiet, retried)
+
+
+def _quiet_mlflow() -> None:
+    """Keep MLflow's INFO chatter (schema creation, alembic, emoji run links) off the terminal."""
+    os.environ.setdefault("MLFLOW_LOGGING_LEVEL", "WARNING")
+    for name in ("alembic", "mlflow.store.db.utils", "mlflow.tracking", "mlflow.store"):
+        logging.getLogger(name).setLevel(logging.WARNING)
+
+
+def client(uri: str):
+    """An ``mlflow.MlflowClient`` for ``uri`` (imports MLflow), its store opened.
+
+    For SQLite, the store is opened under an exclusive lock on ``<db>.lock``: MLflow creates and
+    migrates the schema of a new database without one, so processes racing on a fresh database
+    would otherwise fail (``duplicate column name``, ``database is locked``).
+    """
+    _quiet_mlflow()
+    from mlflow import MlflowClient
+
+    logging.getLogger("mlflow").setLevel(logging.WARNING)
+
+    def _open():
+        c = MlflowClient(tracking_uri=uri)
+        c.search_experiments(max_results=1)  # opens the store: creates/migrates the schema
+        return c
+
+    with _sqlite_lock(uri):
+        return _retry(_open)
+
+
+@contextlib.contextmanager
+def _sqlite_lock(uri: str) -> Iterator[None]:
+    path = _sqlite_path(uri)
+    if path is None:
+        yield
+        return
+    import fcntl
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(f"{path}.lock", "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _sqlite_path(uri: str) -> Path | None:
+    if not uri.startswith("sqlite:///"):
+        return None
+    path = uri[len("sqlite:///") :].partition("?")[0]
+    if not path or path == ":memory:":
+        return None
+    return Path(path if path.startswith("/") else Path.cwd() / path)
+
+
+def _is_transient(exc: BaseException) -> bool:
+    text = f"{type(exc).__name__} {exc}".lower()
+    return "database is locked" in text or "database table is locked" in text
+
+
+def _retry(fn: Callable[..., T], *args: Any, **kwargs: Any) -> T:
+    """Call ``fn``; on "database is locked" retry with jittered backoff for up to RETRY_FOR_S."""
+    deadline = time.monotonic() + RETRY_FOR_S
+    delay = 0.2
+    while True:
+        try:
+            return fn(*args, **kwargs)
+        except Exception as exc:
+            if not _is_transient(exc) or time.monotonic() > deadline:
+                raise
+            _log.debug("tracking: %s; retrying in %.1f s", exc, delay)
+            time.sleep(delay * (0.5 + random.random()))
+            delay = min(delay * 2, 5.0)
+
+
+def ensure_experiment(mlflow_client, name: str, artifacts: str) -> str:
+    """Id of experiment ``name``, created (artifacts under ``artifacts``) when it does not exist."""
+    exp = _retry(mlflow_client.get_experiment_by_name, name)
+    if exp is not None:
+        if exp.lifecycle_stage == "deleted":
+            _retry(mlflow_client.restore_experiment, exp.experiment_id)
+        return exp.experiment_id
+    location = Path(artifacts).resolve().as_uri()
+    try:
+        return _retry(mlflow_client.create_experiment, name, artifact_location=location)
+    except Exception as exc:  # another process created it first
+        exp = _retry(mlflow_client.get_experiment_by_name, name)
+        if exp is None:
+            raise
+        _log.debug("tracking: experiment %s created concurrently (%s)", name, exc)
+        return exp.experiment_id
+
+
+def flatten(params: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
+    """``{"a": {"b": 1}, "c": [1, 2]}`` -> ``{"a.b": "1", "c": "[1, 2]"}`` (MLflow param values)."""
+    out: dict[str, str] = {}
+    for key, value in params.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping) and value:
+            out.update(flatten(value, prefix=f"{name}."))
+        else:
+            text = str(value)
+            out[name] = text if len(text) <= _MAX_PARAM_CHARS else text[: _MAX_PARAM_CHARS - 3] + "..."
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Runs
+
+
+class StageRun:
+    """One MLflow run; every method is a no-op when tracking is off (``run_id`` is then None)."""
+
+    def __init__(self, mlflow_client=None, run_id: str | None = None):
+        self._client = mlflow_client
+        self.run_id = run_id
+
+    @property
+    def active(self) -> bool:
+        return self._client is not None and self.run_id is not None
+
+    def log_params(self, params: Mapping[str, Any]) -> None:
+        if not self.active or not params:
+            return
+        from mlflow.entities import Param
+
+        items = [Param(k, v) for k, v in flatten(params).items()]
+        for i in range(0, len(items), 100):
+            _retry(self._client.log_batch, self.run_id, params=items[i : i + 100])
+
+    def log_metric(self, key: str, value: float, step: int | None = None) -> None:
+        self.log_metrics({key: value}, step=step)
+
+    def log_metrics(self, metrics: Mapping[str, Any], step: int | None = None) -> None:
+        """Log numeric metrics (nested dicts are flattened to ``a.b``; non-numbers are skipped)."""
+        if not self.active or not metrics:
+            return
+        from mlflow.entities import Metric
+
+        now = int(time.time() * 1000)
+        items = []
+        for k, v in _flatten_numbers(metrics).items():
+            items.append(Metric(k, v, now, step or 0))
+        for i in range(0, len(items), 500):
+            _retry(self._client.log_batch, self.run_id, metrics=items[i : i + 500])
+
+    def log_artifact(self, path: str | os.PathLike, artifact_path: str | None = None) -> None:
+        """Copy one output file into the run's artifacts (under ``artifact_path``)."""
+        if not self.active:
+            return
+        _retry(self._client.log_artifact, self.run_id, str(path), artifact_path)
+
+    def log_artifacts(self, folder: str | os.PathLike, artifact_path: str | None = None) -> None:
+        if not self.active:
+            return
+        _retry(self._client.log_artifacts, self.run_id, str(folder), artifact_path)
+
+    def set_tags(self, tags: Mapping[str, Any]) -> None:
+        if not self.active:
+            return
+        for k, v in tags.items():
+            _retry(self._client.set_tag, self.run_id, k, str(v))
+
+
+def _flatten_numbers(metrics: Mapping[str, Any], prefix: str = "") -> dict[str, float]:
+    out: dict[str, float] = {}
+    for key, value in metrics.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            out.update(_flatten_numbers(value, prefix=f"{name}."))
+        elif isinstance(value, bool):
+            out[name] = float(value)
+        elif isinstance(value, (int, float)) and math.isfinite(value):
+            out[name] = float(value)
+        else:
+            try:  # numpy scalars
+                f = float(value)
+            except (TypeError, ValueError):
+                continue
+            if math.isfinite(f):
+                out[name] = f
+    return out
+
+
+@contextlib.contextmanager
+def stage_run(
+    stage: str,
+    params: Mapping[str, Any] | None = None,
+    tracking: Mapping[str, Any] | None = None,
+    run_name: str | None = None,
+    tags: Mapping[str, Any] | None = None,
+) -> Iterator[StageRun]:
+    """Open a run for one stage job, log ``params``, yield it, close it FINISHED (FAILED on error).
+
+    Nested under ``$ICRCAGE_PARENT_RUN_ID`` when set, else a top-level run. ``tracking`` is the
+    config's tracking section (default: config/tracking/default.yaml).
+    """
+    cfg = settings(tracking)
+    if not cfg["enabled"]:
+        yield StageRun()
+        return
+    c = client(cfg["uri"])
+    parent = os.environ.get(ENV_PARENT) or None
+    if parent:
+        experiment_id = _retry(c.get_run, parent).info.experiment_id
+    else:
+        experiment_id = ensure_experiment(c, cfg["experiment"], cfg["artifacts"])
+    all_tags = {"icrcage.stage": stage, **{k: str(v) for k, v in (tags or {}).items()}}
+    if parent:
+        all_tags["mlflow.parentRunId"] = parent
+    run = _retry(c.create_run, experiment_id, run_name=run_name or stage, tags=all_tags)
+    handle = StageRun(c, run.info.run_id)
+    _log.debug("tracking: %s run %s (parent %s)", stage, handle.run_id, parent)
+    status = "FAILED"
+    try:
+        handle.log_params(params or {})
+        yield handle
+        status = "FINISHED"
+    finally:
+        _retry(c.set_terminated, handle.run_id, status)
+
+
+def start_parent_run(
+    tracking: Mapping[str, Any] | None = None,
+    run_name: str = "pipeline",
+    params: Mapping[str, Any] | None = None,
+    tags: Mapping[str, Any] | None = None,
+) -> str | None:
+    """Create the database, the experiment and a top-level run; return its id (None when off).
+
+    Called once by the Snakefile in the main process, before the jobs start; the caller exports
+    the id as ``$ICRCAGE_PARENT_RUN_ID`` and ``uri`` as ``$MLFLOW_TRACKING_URI`` for the jobs.
+    """
+    cfg = settings(tracking)
+    if not cfg["enabled"]:
+        return None
+    c = client(cfg["uri"])
+    experiment_id = ensure_experiment(c, cfg["experiment"], cfg["artifacts"])
+    all_tags = {"icrcage.stage": "pipeline", **{k: str(v) for k, v in (tags or {}).items()}}
+    run = _retry(c.create_run, experiment_id, run_name=run_name, tags=all_tags)
+    if params:
+        StageRun(c, run.info.run_id).log_params(params)
+    return run.info.run_id
+
+
+def end_parent_run(
+    run_id: str | None,
+    status: str = "FINISHED",
+    tracking: Mapping[str, Any] | None = None,
+    log_file: str | os.PathLike | None = None,
+) -> None:
+    """Mark the parent run ``FINISHED`` or ``FAILED`` (attaching Snakemake's log file if given)."""
+    if not run_id:
+        return
+    cfg = settings(tracking)
+    c = client(cfg["uri"])
+    if log_file and Path(log_file).is_file():
+        _retry(c.log_artifact, run_id, str(log_file), "snakemake")
+    _retry(c.set_terminated, run_id, status)

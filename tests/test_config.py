@@ -1,0 +1,132 @@
+"""The Hydra tree in config/ composes into plain builtin types; impossible values are one-line errors."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from icrcage import config as icfg
+from icrcage.errors import UserError
+
+
+def _plain(x) -> bool:
+    if isinstance(x, dict):
+        return all(isinstance(k, str) and _plain(v) for k, v in x.items())
+    if isinstance(x, list):
+        return all(_plain(v) for v in x)
+    return x is None or isinstance(x, (str, int, float, bool))
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return icfg.compose([])
+
+
+@pytest.fixture(scope="module")
+def quick():
+    return icfg.compose(["experiment=quick"])
+
+
+def test_default_is_paper(paper):
+    assert paper["name"] == "paper"
+    assert paper == icfg.compose(["experiment=paper"])
+    assert set(icfg.STAGES) <= set(paper)
+    assert _plain(paper)
+    json.dumps(paper)  # builtin types only
+    icr = paper["icr"]
+    assert icr["thetas"] == [10, 15, 20]
+    assert icr["backend"] == "cpu" and icr["threads"] == 2 and icr["objects"] is None
+    assert icr["timing"] == {"backends": ["reference-t1", "cpu-t1", "cpu-t2"], "repeats": 3}
+    assert icr["figure_theta"] == 20
+    mesh = paper["mesh"]
+    assert mesh["target_faces"] == 20000
+    assert {"sphere_s", "sphere_m", "sphere_l", "sphere", "cube", "banana"} <= set(mesh["objects"])
+    assert mesh["objects"]["sphere_s"] == {"source": "icosphere", "grid": 4, "remesh": False}
+    assert paper["tracking"]["uri"] == "sqlite:///results/mlflow.db"
+    assert paper["tracking"]["artifacts"] == "results/mlruns"
+    assert paper["tracking"]["experiment"] == "icrcage"
+
+
+def test_quick_is_small(quick):
+    assert quick["name"] == "quick"
+    assert sorted(quick["mesh"]["objects"]) == ["banana", "sphere_m", "sphere_s"]
+    assert quick["mesh"]["target_faces"] == 2000
+    assert quick["icr"]["thetas"] == [10, 20]
+    assert quick["icr"]["timing"]["repeats"] == 1
+    # the same DAG: same variants, same tables and figures
+    assert icfg.icr_variants(quick["icr"]) == ["cpu-t2", "reference-t1", "cpu-t1"]
+    assert quick["report"]["tables"].keys() == {"table1", "table2"}
+
+
+def test_override_reaches_stage_section():
+    cfg = icfg.compose(["experiment=quick", "icr.thetas=[10,20,30]", "mesh.target_faces=500"])
+    assert icfg.stage(cfg, "icr")["thetas"] == [10, 20, 30]
+    assert icfg.stage(cfg, "mesh")["target_faces"] == 500
+    cfg = icfg.compose(icfg.split_overrides("experiment=quick 'icr.timing.backends=[cpu-t1]'"))
+    assert cfg["icr"]["timing"]["backends"] == ["cpu-t1"]
+    assert icfg.icr_variants(cfg["icr"]) == ["cpu-t2", "cpu-t1"]
+
+
+def test_to_overrides_round_trip(quick):
+    """A rule's narrowed section, passed as ++overrides, reaches the stage CLI unchanged."""
+    section = {k: v for k, v in quick["mesh"].items() if k != "objects"}
+    section["objects"] = {"banana": quick["mesh"]["objects"]["banana"]}
+    overrides = icfg.to_overrides("mesh", section) + icfg.to_overrides("report", quick["report"])
+    cfg = icfg.compose(overrides)
+    assert cfg["mesh"]["target_faces"] == 2000
+    assert cfg["mesh"]["objects"]["banana"] == quick["mesh"]["objects"]["banana"]
+    assert cfg["report"] == quick["report"]
+    odd = {"s": "a b 'c'", "n": None, "f": 0.5, "l": [1, "x y"], "star": "*", "t": "true"}
+    assert icfg.compose(icfg.to_overrides("report.extra", odd))["report"]["extra"] == odd
+
+
+@pytest.mark.parametrize(
+    ("overrides", "expected"),
+    [
+        (["icr.thetas=[0,20]"], "outside (0, 90)"),
+        (["icr.thetas=[10,90]"], "outside (0, 90)"),
+        (["icr.figure_theta=95"], "outside (0, 90)"),
+        (["icr.threads=0"], "threads=0 must be an integer >= 1"),
+        (["icr.timing.backends=[cpu-t0]"], "threads=0"),
+        (["icr.backend=gpu"], "unknown backend 'gpu'"),
+        (["icr.timing.backends=[warp-t2]"], "unknown backend 'warp'"),
+        (["experiment=nope"], "unknown experiment 'nope' (choose from: paper, quick)"),
+        (["icr.nope=1"], "icr.nope"),
+        (["icr.thetas=[10"], "config:"),
+        (["icr.timing.repeats=0"], "repeats"),
+        (["icr.figure_theta=12"], "must be one of icr.thetas"),
+    ],
+)
+def test_impossible_values_are_one_line_user_errors(overrides, expected):
+    with pytest.raises(UserError) as info:
+        icfg.compose(overrides)
+    message = str(info.value)
+    assert expected in message
+    assert "\n" not in message
+
+
+def test_config_dir_env(tmp_path, monkeypatch):
+    monkeypatch.setenv(icfg.ENV_CONFIG_DIR, str(tmp_path))
+    assert icfg.config_dir() == tmp_path.resolve()
+    with pytest.raises(UserError, match="no config.yaml"):
+        icfg.compose([])
+
+
+def test_variants_and_labels():
+    assert icfg.parse_variant("cpu-t2") == ("cpu", 2)
+    assert icfg.variant_name("reference", 1) == "reference-t1"
+    assert icfg.theta_label(20) == "20" and icfg.theta_label(20.0) == "20"
+    assert icfg.theta_label(12.5) == "12.5"
+    with pytest.raises(UserError):
+        icfg.parse_variant("cpu2")
+
+
+def test_import_is_cheap():
+    import subprocess
+    import sys
+
+    code = "import sys, icrcage.config, icrcage.tracking, icrcage.cli; " \
+           "print(','.join(m for m in ('hydra', 'omegaconf', 'mlflow') if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == ""
