@@ -227,13 +227,21 @@ def reference_update_a(a_ptr, a_word, a_bits, adj_ptr, adj_idx, w):
 
 @njit(parallel=True, cache=True)
 def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
-                    blk_centre, blk_radius, blk_axis, blk_half_angle,
-                    theta, margin, nthreads):
+                    blk_centre, blk_radius, blk_axis, blk_cos_pair, blk_cos_dir, blk_sin_dir,
+                    cos_dir, sin_dir, cos_pair, nthreads):
     """Upper triangle (j > i) of S^0 in the engine's element order, pruned block by block.
 
     A block is the 64 elements of one word. Element ``a`` and block ``Y`` are skipped only when no
     pair can pass whatever the exact positions inside their bounding spheres and normal cones; every
     pair that is not skipped is decided by :func:`fc_elements`, so pruning never changes the result.
+    Two necessary conditions of a passing pair (a, b) are used, with theta' = theta + margin:
+
+    * normals: the angle between n_a and -n_b is below 2 theta (the segment lies within theta of
+      both n_a and -n_b), so n_a lies within 2 theta' + beta_Y of -axis_Y;
+    * direction: every vertex-to-vertex segment lies within theta of +-n_a and of +-n_b, and it
+      deviates from the centre-to-centre segment D by at most delta = asin(R / |D|), R the sum of
+      the bounding radii; so D lies within theta' + delta of +-n_a and theta' + beta_Y + delta of
+      +-axis_Y. cos(x + delta) is expanded as cos x cos delta - sin x sin delta.
 
     Parameters
     ----------
@@ -241,30 +249,31 @@ def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
       Bounding sphere of each element's extreme points.
     blk_centre, blk_radius : (w, d), (w,) float64
       Bounding sphere of each block (covering its elements' spheres).
-    blk_axis, blk_half_angle : (w, d), (w,) float64
-      Normal cone of each block (axis and half-angle in radians; pi: no cone).
-    theta, margin : float
-      Friction half-angle and a safety margin in radians.
+    blk_axis : (w, d) float64
+      Axis of each block's normal cone, half-angle beta_Y.
+    blk_cos_pair : (w,) float64
+      cos(2 theta' + beta_Y), or -2 where that angle reaches pi (no pruning).
+    blk_cos_dir, blk_sin_dir : (w,) float64
+      cos and sin of theta' + beta_Y; blk_cos_dir = -2 where that angle reaches pi / 2.
+    cos_dir, sin_dir : float
+      cos and sin of theta'.
+    cos_pair : float
+      cos(2 theta'), for the per-pair normal test.
     """
     n = points.shape[0]
     d = points.shape[2]
     w = (n + 63) >> 6
     out = np.zeros((n, w), np.uint64)
-    half_pi = 0.5 * np.pi
-    cos_pair = np.cos(min(np.pi, 2.0 * theta + margin))
     for t in prange(nthreads):
         for a in range(t, n, nthreads):
             if degenerate[a]:
                 continue
             for blk in range(a >> 6, w):
-                # Normal test: n_a must lie within 2 theta + beta_Y of -axis_Y.
                 dot_n = 0.0
                 for c in range(d):
                     dot_n -= normals[a, c] * blk_axis[blk, c]
-                limit = 2.0 * theta + blk_half_angle[blk] + margin
-                if limit < np.pi and dot_n < np.cos(limit):
+                if dot_n < blk_cos_pair[blk]:
                     continue
-                # Direction test: the segment between the two spheres must fit in the cones.
                 dist2 = 0.0
                 dot_a = 0.0
                 dot_y = 0.0
@@ -276,13 +285,14 @@ def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
                 dist = np.sqrt(dist2)
                 reach = radii[a] + blk_radius[blk]
                 if dist > reach * (1.0 + 1e-9):
-                    spread = np.arcsin(min(1.0, reach / dist))
-                    lim_a = theta + spread + margin
-                    if lim_a < half_pi and abs(dot_a) < np.cos(lim_a) * dist:
+                    sin_d = reach / dist
+                    cos_d = np.sqrt(1.0 - sin_d * sin_d)
+                    if abs(dot_a) < (cos_dir * cos_d - sin_dir * sin_d) * dist:
                         continue
-                    lim_y = theta + spread + blk_half_angle[blk] + margin
-                    if lim_y < half_pi and abs(dot_y) < np.cos(lim_y) * dist:
-                        continue
+                    if blk_cos_dir[blk] > -1.5:
+                        lim = blk_cos_dir[blk] * cos_d - blk_sin_dir[blk] * sin_d
+                        if abs(dot_y) < lim * dist:
+                            continue
                 start = blk << 6
                 if start <= a:
                     start = a + 1
@@ -319,38 +329,64 @@ def _transpose64(x):
 
 
 @njit(parallel=True, cache=True)
-def transpose_bits(src, lo, hi, dst, nthreads):
-    """``dst = src^T`` for square bit matrices (n rows, w words, n <= 64 w); dst is overwritten.
+def transpose_bits(src, lo, hi, dst, dst_lo, dst_hi, nthreads):
+    """``dst = src^T`` for square bit matrices (n rows, w words, n <= 64 w).
 
-    ``lo`` / ``hi`` bound the non-zero words of each source row, so empty tiles are skipped.
-    Each output block-row is written by one thread.
+    ``lo`` / ``hi`` bound the non-zero words of each source row, so empty tiles are skipped;
+    ``dst_lo`` / ``dst_hi`` bound the old content of ``dst`` (cleared here) and receive bounds of
+    the new content, per block of 64 rows (words outside them are zero).
     """
     n, w = src.shape
     for t in prange(nthreads):
+        for r in range(t, n, nthreads):
+            for k in range(dst_lo[r], dst_hi[r]):
+                dst[r, k] = ZERO
+    tile_used = np.zeros((w, w), np.bool_)
+    for t in prange(nthreads):
         block = np.empty(64, np.uint64)
-        for yb in range(t, w, nthreads):
-            # Output rows 64*yb .. 64*yb+63 come from word yb of every source row.
-            r0 = yb << 6
-            r1 = min(n, r0 + 64)
-            for r in range(r0, r1):
-                for k in range(w):
-                    dst[r, k] = ZERO
-            for xb in range(w):
-                s0 = xb << 6
-                s1 = min(n, s0 + 64)
+        for xb in range(t, w, nthreads):
+            # Source block-row xb becomes word xb of every destination row: threads write
+            # different words, never the same one.
+            s0 = xb << 6
+            s1 = min(n, s0 + 64)
+            first = w
+            last = 0
+            for r in range(s0, s1):
+                if hi[r] > lo[r]:
+                    if lo[r] < first:
+                        first = lo[r]
+                    if hi[r] > last:
+                        last = hi[r]
+            for yb in range(first, last):
                 nonzero = False
-                for r in range(s0, s1):
-                    if lo[r] <= yb < hi[r] and src[r, yb] != ZERO:
-                        nonzero = True
-                        break
-                if not nonzero:
-                    continue
                 for r in range(64):
                     rr = s0 + r
-                    block[r] = src[rr, yb] if rr < s1 else ZERO
+                    word = ZERO
+                    if rr < s1 and lo[rr] <= yb < hi[rr]:
+                        word = src[rr, yb]
+                    block[r] = word
+                    if word != ZERO:
+                        nonzero = True
+                if not nonzero:
+                    continue
                 _transpose64(block)
+                r0 = yb << 6
+                r1 = min(n, r0 + 64)
                 for r in range(r0, r1):
                     dst[r, xb] = block[r - r0]
+                tile_used[yb, xb] = True
+    for t in prange(nthreads):
+        for yb in range(t, w, nthreads):
+            first = 0
+            last = 0
+            for xb in range(w):
+                if tile_used[yb, xb]:
+                    if last == 0:
+                        first = xb
+                    last = xb + 1
+            for r in range(yb << 6, min(n, (yb + 1) << 6)):
+                dst_lo[r] = first
+                dst_hi[r] = last
 
 
 @njit(parallel=True, cache=True)
@@ -358,6 +394,7 @@ def erode_rows(src, lo, hi, adj_ptr, adj_idx, dst, dst_lo, dst_hi, nthreads):
     """``dst_i = src_i & AND of src_j`` over the neighbours j of i, with the non-zero word ranges.
 
     The neighbourhood includes ``i``: one erosion step by the closed 1-ring along the rows.
+    ``dst_lo`` / ``dst_hi`` bound the old content of ``dst`` on entry and the new one on return.
     """
     n, w = src.shape
     for t in prange(nthreads):
@@ -370,7 +407,7 @@ def erode_rows(src, lo, hi, adj_ptr, adj_idx, dst, dst_lo, dst_hi, nthreads):
                     a = lo[j]
                 if hi[j] < b:
                     b = hi[j]
-            for k in range(w):
+            for k in range(dst_lo[i], dst_hi[i]):
                 dst[i, k] = ZERO
             new_lo = 0
             new_hi = 0
@@ -494,3 +531,18 @@ def set_threads(threads: int) -> int:
 def max_threads() -> int:
     """Threads numba can use in this process (NUMBA_NUM_THREADS, by default the core count)."""
     return int(numba.config.NUMBA_NUM_THREADS)
+
+
+@njit(parallel=True, cache=True)
+def s0_rows(points, normals, degenerate, rows, cos2):
+    """Rows of S^0 for the elements ``rows``: (len(rows), n) bool, by the same predicate."""
+    n = points.shape[0]
+    out = np.zeros((rows.shape[0], n), np.bool_)
+    for r in prange(rows.shape[0]):
+        a = rows[r]
+        if degenerate[a]:
+            continue
+        for b in range(n):
+            if b != a and not degenerate[b]:
+                out[r, b] = fc_elements(points, normals, a, b, cos2)
+    return out

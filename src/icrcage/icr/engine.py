@@ -180,6 +180,21 @@ def run_icr(elements: Elements, theta_deg: float, backend: str = "cpu", threads:
     )
 
 
+def warm_up(backend: str = "cpu", threads: int | None = None) -> None:
+    """Load (or compile) a back-end's kernels on a tiny mesh, so that timed runs measure work only."""
+    vertices = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
+    faces = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4],
+                      [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
+    from .elements import from_mesh
+
+    level = log.level
+    log.setLevel(logging.WARNING)
+    try:
+        run_icr(from_mesh(vertices, faces), 80.0, backend=backend, threads=threads)
+    finally:
+        log.setLevel(level)
+
+
 def _log_level(h, count, key):
     log.info("level h=%d: %d ICR pairs, best Q %.2f", h, count, key / 3.0)
 
@@ -293,23 +308,30 @@ def _run_cpu(el: Elements, theta_deg, cos2, threads, limit):
     order = locality_order(el.centres)
     points, normals, degenerate, adj_ptr, adj_idx = _permuted(el, order)
     centres, radii, b_centre, b_radius, b_axis, b_half = _block_bounds(points, normals, degenerate)
+    theta = math.radians(theta_deg) + PRUNE_MARGIN
+    pair_angle = 2.0 * theta + b_half
+    dir_angle = theta + b_half
+    b_cos_pair = np.where(pair_angle < math.pi, np.cos(np.minimum(pair_angle, math.pi)), -2.0)
+    b_cos_dir = np.where(dir_angle < 0.5 * math.pi, np.cos(dir_angle), -2.0)
+    b_sin_dir = np.sin(np.minimum(dir_angle, 0.5 * math.pi))
+    cos_pair = math.cos(2.0 * theta) if 2.0 * theta < math.pi else -2.0
     upper = k.s0_upper_pruned(points, normals, degenerate, centres, radii, cos2, b_centre, b_radius,
-                              b_axis, b_half, math.radians(theta_deg), PRUNE_MARGIN, threads)
-    w = upper.shape[1]
+                              b_axis, b_cos_pair, b_cos_dir, b_sin_dir, math.cos(theta),
+                              math.sin(theta), cos_pair, threads)
     lo, hi = np.zeros(n, np.int64), np.zeros(n, np.int64)
-    k.row_ranges(upper, lo, hi, threads)
-    pairs = np.empty_like(upper)
-    k.transpose_bits(upper, lo, hi, pairs, threads)
+    s_lo, s_hi = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    k.row_ranges(upper, s_lo, s_hi, threads)
+    pairs = np.zeros_like(upper)
+    k.transpose_bits(upper, s_lo, s_hi, pairs, lo, hi, threads)
     np.bitwise_or(pairs, upper, out=pairs)
-    scratch = upper  # reused as the second buffer of the erosion
     k.row_ranges(pairs, lo, hi, threads)
+    scratch = upper  # reused as the second buffer of the erosion; s_lo, s_hi bound its content
     t_s0 = time.perf_counter() - t0
 
     element_key = np.full(n, -1, np.int64)
     size_h, size_next = np.zeros(n, np.int64), np.zeros(n, np.int64)
     row_count, row_key = np.zeros(n, np.int64), np.zeros(n, np.int64)
     row_i, row_j = np.zeros(n, np.int64), np.zeros(n, np.int64)
-    s_lo, s_hi = np.zeros(n, np.int64), np.zeros(n, np.int64)
     inv = np.empty_like(order)
     inv[order] = np.arange(n)
     levels, saturated, h = [], False, 0
@@ -332,11 +354,9 @@ def _run_cpu(el: Elements, theta_deg, cos2, threads, limit):
             break
         # P_{h+1} = E (E P_h)^T, E = erosion of the rows by the closed 1-ring.
         k.erode_rows(pairs, lo, hi, adj_ptr, adj_idx, scratch, s_lo, s_hi, threads)
-        k.transpose_bits(scratch, s_lo, s_hi, pairs, threads)
-        k.row_ranges(pairs, lo, hi, threads)
+        k.transpose_bits(scratch, s_lo, s_hi, pairs, lo, hi, threads)
         k.erode_rows(pairs, lo, hi, adj_ptr, adj_idx, scratch, s_lo, s_hi, threads)
         pairs, scratch = scratch, pairs
         lo, hi, s_lo, s_hi = s_lo, s_hi, lo, hi
         h += 1
-    del w
     return levels, element_key, saturated, t_s0

@@ -1,0 +1,108 @@
+"""``icrcage icr MESH --theta DEG [--backend reference|cpu] [--threads N] [--out DIR]``.
+
+Runs the ICR engine on one mesh exactly as given (no remeshing, face order kept) and writes
+``summary.json``, ``element_q.npz``, ``regions.npz`` and ``best_icr.ply`` to DIR.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import statistics
+from pathlib import Path
+
+from ..errors import UserError
+
+log = logging.getLogger("icrcage.icr")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="icrcage icr", description=__doc__.splitlines()[0])
+    p.add_argument("mesh", help="mesh file (PLY, OBJ, STL, OFF, GLB), used as given")
+    p.add_argument("--theta", type=float, required=True, help="friction-cone half-angle, degrees")
+    p.add_argument("--backend", default="cpu", help="reference or cpu (default cpu)")
+    p.add_argument("--threads", type=int, default=None, help="threads of the cpu back-end")
+    p.add_argument("--out", default=None,
+                   help="output folder (default results/icr/<mesh>/theta<θ>/<backend>-t<threads>)")
+    p.add_argument("--repeats", type=int, default=1,
+                   help="run R times and report the median timings (results must agree)")
+    p.add_argument("--no-track", action="store_true", help="do not log the run to MLflow")
+    return p
+
+
+def _comparable(summary: dict) -> dict:
+    return {k: v for k, v in summary.items() if k not in ("timing_s", "peak_rss_mb")}
+
+
+def run(mesh: str, theta: float, backend: str = "cpu", threads: int | None = None,
+        out: str | None = None, repeats: int = 1, track: bool = True) -> dict:
+    """Run ICR on one mesh file ``repeats`` times and write its outputs; returns the summary."""
+    from ..mesh.io import load_mesh
+    from .elements import from_mesh
+    from .engine import run_icr, warm_up
+    from .outputs import theta_label, write_icr_outputs
+
+    if repeats < 1:
+        raise UserError(f"--repeats must be at least 1, got {repeats}")
+    vertices, faces = load_mesh(mesh)
+    try:
+        elements = from_mesh(vertices, faces)
+    except UserError as exc:
+        raise UserError(f"{mesh}: {exc}") from None
+    warm_up(backend, threads)
+    results = []
+    for r in range(repeats):
+        log.info("%s: ICR at theta=%g with %s (run %d of %d)", mesh, theta, backend, r + 1, repeats)
+        results.append(run_icr(elements, theta, backend=backend, threads=threads))
+    first = results[0]
+    runs = [dict(res.timing_s) for res in results]
+    reference = _comparable(first.summary(elements))
+    for other in results[1:]:
+        if _comparable(other.summary(elements)) != reference:
+            raise RuntimeError("repeated ICR runs disagree: the engine is not deterministic")
+    timing = {key: statistics.median(res.timing_s[key] for res in results)
+              for key in first.timing_s}
+    first.timing_s = timing
+    first.peak_rss_mb = max(res.peak_rss_mb for res in results)
+    extra = {"mesh": str(mesh), "repeats": repeats, "timing_runs_s": runs}
+    if out is None:
+        out = Path("results/icr") / Path(mesh).stem / f"theta{theta_label(theta)}" / \
+            f"{backend}-t{first.threads}"
+    summary = write_icr_outputs(first, elements, vertices, faces, out, extra=extra)
+    log.info("%s: best ICR %s in %.3f s (median of %d) -> %s", mesh, summary["best"] and
+             {k: summary["best"][k] for k in ("h", "n1", "n2")}, timing["total"], repeats, out)
+    if track:
+        _track(summary, out)
+    return summary
+
+
+def _track(summary: dict, out) -> None:
+    from ..tracking import stage_run
+
+    params = {k: summary[k] for k in ("mesh", "n_triangles", "theta_deg", "backend", "threads",
+                                      "repeats")}
+    metrics = {f"time_{k}_s": v for k, v in summary["timing_s"].items()}
+    metrics["peak_rss_mb"] = summary["peak_rss_mb"]
+    metrics["levels"] = len(summary["levels"])
+    if summary["best"]:
+        metrics.update(best_h=summary["best"]["h"], best_q=summary["best"]["q"],
+                       best_n1=summary["best"]["n1"], best_n2=summary["best"]["n2"])
+    with stage_run("icr", params) as run:
+        run.log_metrics(metrics)
+        for name in ("summary.json", "element_q.npz", "best_icr.ply"):
+            run.log_artifact(Path(out) / name)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    run(args.mesh, args.theta, backend=args.backend, threads=args.threads, out=args.out,
+        repeats=args.repeats, track=not args.no_track)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    import sys
+
+    from ..cli import main as top_main
+
+    sys.exit(top_main(["icr", *sys.argv[1:]]))

@@ -1,0 +1,205 @@
+"""The ICR engine: reference == cpu on awkward meshes, Table 2 of the thesis, termination."""
+
+import copy
+
+import numpy as np
+import pytest
+
+from icrcage.errors import UserError
+from icrcage.icr import _kernels, from_contacts, from_mesh, from_point_cloud, icr_regions, run_icr
+from icrcage.mesh.primitives import ico_sphere
+from icrcage.report.published import load_published
+
+
+def assert_same_result(a, b):
+    """Everything but timings and the back-end's name must agree exactly."""
+    assert a.levels == b.levels
+    assert a.best == b.best
+    assert a.saturated == b.saturated
+    assert a.degenerate == b.degenerate
+    assert np.array_equal(a.element_q, b.element_q)
+
+
+def both_backends(el, theta):
+    ref = run_icr(el, theta, backend="reference")
+    cpu = run_icr(el, theta, backend="cpu", threads=2)
+    assert_same_result(ref, cpu)
+    return ref
+
+
+def sphere(grid):
+    return from_mesh(*ico_sphere(grid))
+
+
+@pytest.fixture(scope="module")
+def banana_2k(tmp_path_factory):
+    from icrcage.mesh.io import load_mesh
+    from icrcage.mesh.prepare import prepare_object
+    from icrcage.mesh.sources import DEFAULT_CONFIG
+
+    cfg = copy.deepcopy(DEFAULT_CONFIG)
+    cfg["target_faces"] = 2000
+    out = tmp_path_factory.mktemp("meshes")
+    prepare_object("banana", cfg, out)
+    return load_mesh(out / "banana.ply")
+
+
+@pytest.mark.parametrize("grid", [4, 8])
+@pytest.mark.parametrize("theta", [10.0, 15.0, 20.0])
+def test_reference_equals_cpu_on_spheres(grid, theta):
+    res = both_backends(sphere(grid), theta)
+    assert res.levels and not res.saturated
+
+
+@pytest.mark.parametrize("theta", [10.0, 20.0])
+def test_reference_equals_cpu_on_a_remeshed_ycb_object(banana_2k, theta):
+    vertices, faces = banana_2k
+    assert 1900 <= len(faces) <= 2100
+    res = both_backends(from_mesh(vertices, faces), theta)
+    assert res.best is not None
+
+
+def test_reference_equals_cpu_on_an_open_mesh():
+    vertices, faces = ico_sphere(8)
+    centres = vertices[faces].mean(axis=1)
+    open_faces = faces[centres[:, 2] < 0.6]  # a cap cut off: a boundary loop
+    res = both_backends(from_mesh(vertices, open_faces), 20.0)
+    assert res.best is not None
+
+
+def test_zero_area_faces_never_join_an_icr():
+    vertices, faces = ico_sphere(8)
+    # Collapse some triangles onto a line: their third vertex moves to an edge midpoint.
+    vertices = vertices.copy()
+    extra = []
+    for f in faces[::97]:
+        mid = 0.5 * (vertices[f[0]] + vertices[f[1]])
+        extra.append(mid)
+    base = len(vertices)
+    vertices = np.vstack([vertices, extra])
+    faces = faces.copy()
+    sliver_ids = np.arange(0, len(faces), 97)
+    faces[sliver_ids, 2] = base + np.arange(len(extra))
+    el = from_mesh(vertices, faces)
+    assert el.degenerate.sum() == len(sliver_ids)
+    res = both_backends(el, 20.0)
+    assert res.degenerate == len(sliver_ids)
+    assert np.all(res.element_q[sliver_ids] == 0)
+
+
+def test_non_manifold_edge_links_every_pair_of_its_faces():
+    vertices, faces = ico_sphere(8)
+    a, b = faces[0][0], faces[0][1]
+    fin_tip = 1.5 * (vertices[a] + vertices[b])
+    vertices = np.vstack([vertices, fin_tip])
+    faces = np.vstack([faces, [a, b, len(vertices) - 1]])  # a third face on one edge
+    el = from_mesh(vertices, faces)
+    fin = len(faces) - 1
+    assert len(el.neighbours(fin)) == 2
+    assert fin in el.neighbours(0)
+    both_backends(el, 20.0)
+
+
+def test_isolated_component_saturates_on_every_backend():
+    """Two facing triangles far from a sphere pair at every level: the run stops at the fixpoint."""
+    vertices, faces = ico_sphere(4)
+    pad = np.array([[5.0, 0.0, 0.0], [5.1, 0.0, 0.0], [5.0, 0.1, 0.0],
+                    [5.0, 0.0, 1.0], [5.0, 0.1, 1.0], [5.1, 0.0, 1.0]])
+    base = len(vertices)
+    faces = np.vstack([faces, [[base, base + 2, base + 1], [base + 3, base + 5, base + 4]]])
+    el = from_mesh(np.vstack([vertices, pad]), faces)
+    res = both_backends(el, 20.0)
+    assert res.saturated
+    assert res.levels[-1]["pairs"] == 1
+    # The sphere alone stops at h = 1 (Table 2); the facing pair keeps the run going one more level.
+    assert res.levels[-1]["h"] == 2
+
+
+def test_threads_do_not_change_the_result():
+    el = sphere(8)
+    one = run_icr(el, 20.0, backend="cpu", threads=1)
+    two = run_icr(el, 20.0, backend="cpu", threads=2)
+    assert_same_result(one, two)
+
+
+PUBLISHED = {("Sphere S", 4), ("Sphere M", 8), ("Sphere L", 16)}
+
+
+@pytest.mark.parametrize("name,grid", sorted(PUBLISHED))
+def test_table2_rows_match_the_thesis(name, grid):
+    table = load_published("table2")
+    el = sphere(grid)
+    for row in table[table.object == name].itertuples():
+        res = run_icr(el, float(row.theta_deg), backend="cpu", threads=2)
+        assert res.n == row.triangles
+        best = res.best
+        assert (best["h"], best["n1"], best["n2"]) == (
+            row.best_h, row.best_icr_size_1, row.best_icr_size_2), (name, row.theta_deg)
+
+
+def test_quality_and_tie_breaks():
+    res = run_icr(sphere(4), 20.0, backend="cpu", threads=1)
+    best = res.best
+    assert best["q"] == pytest.approx((4 + 4) * (4 / 3 - 0))
+    # The best is the lowest (i, j) among the level's best pairs.
+    level = res.levels[best["h"]]
+    assert (level["best"]["i"], level["best"]["j"]) == (best["i"], best["j"])
+    assert best["i"] < best["j"]
+    assert res.element_q.max() == pytest.approx(best["q"])
+
+
+def test_regions_of_the_best_icr_are_consistent():
+    el = sphere(8)
+    res = run_icr(el, 20.0, backend="cpu", threads=2)
+    b = res.best
+    masks = icr_regions(el, 20.0, b["h"], b["i"], b["j"])
+    assert masks["region_1"].sum() == b["n1"] and masks["region_2"].sum() == b["n2"]
+    # Corollary 3: each region lies inside the other's stable set.
+    assert not (masks["region_2"] & ~masks["stable_1"]).any()
+    assert not (masks["region_1"] & ~masks["stable_2"]).any()
+
+
+def test_transpose_kernel_matches_numpy():
+    rng = np.random.default_rng(3)
+    n = 200
+    w = (n + 63) // 64
+    dense = rng.random((n, n)) < 0.05
+    packed = np.packbits(np.pad(dense, ((0, 0), (0, 64 * w - n))), axis=1, bitorder="little")
+    matrix = packed.view(np.uint64).copy()
+    lo, hi = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    _kernels.row_ranges(matrix, lo, hi, 2)
+    out = np.zeros_like(matrix)
+    out_lo, out_hi = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    _kernels.transpose_bits(matrix, lo, hi, out, out_lo, out_hi, 2)
+    back = np.unpackbits(out.view(np.uint8), axis=1, bitorder="little")[:, :n].astype(bool)
+    assert np.array_equal(back, dense.T)
+
+
+def test_2d_contacts_and_point_clouds_use_the_same_engine():
+    # A square's boundary, 100 contacts: opposite edges are ICRs.
+    t = np.linspace(0, 4, 100, endpoint=False)
+    side = np.floor(t).astype(int)
+    s = t - side
+    corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], float)
+    pts = corners[side] + (corners[(side + 1) % 4] - corners[side]) * s[:, None]
+    normals = np.array([[0, -1], [1, 0], [0, 1], [-1, 0]], float)[side]
+    res2d = both_backends(from_contacts(pts, normals), 20.0)
+    assert res2d.best is not None and res2d.best["h"] > 0
+    v, f = ico_sphere(4)
+    cloud = from_point_cloud(v[f].mean(1), v[f].mean(1), k=6)
+    res3d = both_backends(cloud, 20.0)
+    assert res3d.best is not None
+
+
+def test_bad_inputs_are_user_errors():
+    v, f = ico_sphere(4)
+    with pytest.raises(UserError, match="backend"):
+        run_icr(from_mesh(v, f), 20.0, backend="gpu")
+    with pytest.raises(UserError, match="half-angle"):
+        run_icr(from_mesh(v, f), 95.0)
+    with pytest.raises(UserError, match="threads"):
+        run_icr(from_mesh(v, f), 20.0, threads=0)
+    bad = v.copy()
+    bad[3, 1] = np.nan
+    with pytest.raises(UserError, match="NaN"):
+        from_mesh(bad, f)
