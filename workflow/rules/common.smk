@@ -1,0 +1,159 @@
+# Shared helpers: compose the Hydra tree once, choose files, narrow each rule's config section,
+# and the MLflow parent run of this invocation.
+
+import os
+from pathlib import Path
+
+from snakemake.utils import min_version
+
+from icrcage import config as icfg
+from icrcage import tracking
+from icrcage.errors import UserError
+from icrcage.mesh.sources import object_names
+
+min_version("9.0")
+
+# ---- configuration: composed once, from `--config overrides="key=value ..."` ----------------
+
+CONFIG_DIR = Path(workflow.basedir) / "config"
+OVERRIDES = icfg.split_overrides(config.get("overrides", ""))
+CFG = icfg.compose(OVERRIDES, config_dir=CONFIG_DIR)
+MESH = icfg.stage(CFG, "mesh")
+ICR = icfg.stage(CFG, "icr")
+REPORT = icfg.stage(CFG, "report")
+TRACKING = icfg.stage(CFG, "tracking")
+
+# Stage CLIs that compose the tree themselves read this same folder.
+os.environ.update({icfg.ENV_CONFIG_DIR: str(CONFIG_DIR)})
+
+MESH_OBJECTS = object_names(MESH)
+ICR_OBJECTS = list(ICR["objects"] or MESH_OBJECTS)
+_unknown = sorted(set(ICR_OBJECTS) - set(MESH_OBJECTS))
+if _unknown:
+    raise UserError(
+        f"icr.objects: {', '.join(_unknown)} not among the mesh objects ({', '.join(MESH_OBJECTS)})"
+    )
+THETAS = [icfg.theta_label(t) for t in ICR["thetas"]]
+VARIANTS = icfg.icr_variants(ICR)
+MAIN_VARIANT = icfg.main_variant(ICR)
+FIGURE_THETA = icfg.theta_label(ICR["figure_theta"])
+FIGURE_OBJECTS = list(REPORT["figures"]["objects"] or ICR_OBJECTS)
+_unknown = sorted(set(FIGURE_OBJECTS) - set(ICR_OBJECTS))
+if _unknown:
+    raise UserError(
+        f"report.figures.objects: {', '.join(_unknown)} not among the ICR objects ({', '.join(ICR_OBJECTS)})"
+    )
+
+
+wildcard_constraints:
+    object=r"[A-Za-z0-9_.\-]+",
+    theta=r"[0-9]+(\.[0-9]+)?",
+    variant=r"[A-Za-z0-9_]+-t[0-9]+",
+
+
+# ---- files -----------------------------------------------------------------------------------
+
+
+def icr_summaries():
+    """Every summary.json the tables read: objects x thetas x variants."""
+    return expand(
+        "results/icr/{object}/theta{theta}/{variant}/summary.json",
+        object=ICR_OBJECTS,
+        theta=THETAS,
+        variant=VARIANTS,
+    )
+
+
+def final_outputs():
+    """The targets of the default rule: the regenerated tables and figures."""
+    return [
+        *expand("results/tables/table{n}.{ext}", n=[1, 2], ext=["csv", "md"]),
+        *expand("results/figures/fig{n}_{object}.png", n=[8, 9], object=FIGURE_OBJECTS),
+    ]
+
+
+def icr_root(input):
+    """results/icr, the folder above <object>/theta<theta>/<variant>/summary.json."""
+    return str(Path(input.summaries[0]).parents[3])
+
+
+def folder_of(path):
+    return str(Path(path).parent)
+
+
+# ---- config of each job: only what it depends on, as Hydra overrides for the stage CLI ----
+
+
+def mesh_overrides(name):
+    """The mesh section narrowed to one object (global keys + objects.<name> when listed)."""
+    section = {k: v for k, v in MESH.items() if k != "objects"}
+    if name in MESH["objects"]:
+        section["objects"] = {name: MESH["objects"][name]}
+    return icfg.to_overrides("mesh", section)
+
+
+def icr_backend(variant):
+    return icfg.parse_variant(variant)[0]
+
+
+def icr_threads(variant):
+    return icfg.parse_variant(variant)[1]
+
+
+def icr_repeats(variant):
+    """Timed variants run icr.timing.repeats times (median kept); the others once."""
+    return ICR["timing"]["repeats"] if variant in ICR["timing"]["backends"] else 1
+
+
+def tables_overrides():
+    """What the tables read: report.* but figures (analogues of the ICR objects only), and the
+    ICR selection (objects resolved, thetas)."""
+    tables = {k: v for k, v in REPORT.items() if k not in ("figures", "analogues")}
+    analogues = {o: REPORT["analogues"][o] for o in ICR_OBJECTS if o in REPORT.get("analogues", {})}
+    icr = {"objects": ICR_OBJECTS, "thetas": ICR["thetas"]}
+    return (
+        icfg.to_overrides("report", {**tables, "analogues": analogues})
+        + icfg.to_overrides("icr", icr)
+    )
+
+
+def figures_overrides():
+    """The drawing settings of report.figures (not its object list) and the figures' theta."""
+    figures = {k: v for k, v in REPORT["figures"].items() if k != "objects"}
+    return icfg.to_overrides("report.figures", figures) + [
+        f"++icr.figure_theta={ICR['figure_theta']}"
+    ]
+
+
+# ---- MLflow: one parent run per invocation, stage runs nested under it ----------------------
+
+PARENT_RUN = {"id": None}
+
+
+onstart:
+    # Main process only, before any job: creates the database and the experiment once, so
+    # concurrent jobs never race on schema creation; jobs inherit the exported variables.
+    if workflow.is_main_process:
+        uri = tracking.tracking_uri(TRACKING)
+        run_id = tracking.start_parent_run(
+            TRACKING,
+            run_name=f"pipeline-{CFG['name']}",
+            params=CFG,
+            tags={"icrcage.experiment": CFG["name"], "icrcage.overrides": " ".join(OVERRIDES)},
+        )
+        PARENT_RUN["id"] = run_id
+        env = {tracking.ENV_URI: uri}
+        if run_id:
+            env[tracking.ENV_PARENT] = run_id
+            print(f"MLflow parent run {run_id} ({uri.split('?')[0]})")
+        else:
+            env[tracking.ENV_ENABLED] = "0"
+        os.environ.update(env)
+
+
+onsuccess:
+    tracking.end_parent_run(PARENT_RUN["id"], "FINISHED", TRACKING, log_file=log)
+
+
+onerror:
+    tracking.end_parent_run(PARENT_RUN["id"], "FAILED", TRACKING, log_file=log)

@@ -1,0 +1,21 @@
+rule icr:
+    input:
+        mesh="results/meshes/{object}.ply",
+    output:
+        summary="results/icr/{object}/theta{theta}/{variant}/summary.json",
+        element_q="results/icr/{object}/theta{theta}/{variant}/element_q.npz",
+        best_icr="results/icr/{object}/theta{theta}/{variant}/best_icr.ply",
+    log:
+        "results/logs/icr/{object}/theta{theta}/{variant}.log",
+    params:
+        backend=lambda wildcards: icr_backend(wildcards.variant),
+        threads=lambda wildcards: icr_threads(wildcards.variant),
+        repeats=lambda wildcards: icr_repeats(wildcards.variant),
+        out=lambda wildcards, output: folder_of(output.summary),
+    threads: lambda wildcards: icr_threads(wildcards.variant)
+    conda:
+        "../envs/icrcage.yaml"
+    shell:
+        "icrcage icr {input.mesh:q} --theta {wildcards.theta} --backend {params.backend}"
+        " --threads {params.threads} --repeats {params.repeats} --out {params.out:q}"
+        " > {log:q} 2>&1"

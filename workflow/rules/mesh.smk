@@ -1,0 +1,12 @@
+rule mesh:
+    output:
+        ply="results/meshes/{object}.ply",
+        stats="results/meshes/{object}.json",
+    log:
+        "results/logs/mesh/{object}.log",
+    params:
+        config=lambda wildcards: mesh_overrides(wildcards.object),
+    conda:
+        "../envs/icrcage.yaml"
+    shell:
+        "icrcage mesh object={wildcards.object:q} {params.config:q} > {log:q} 2>&1"

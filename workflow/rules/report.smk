@@ -1,0 +1,58 @@
+rule tables:
+    input:
+        summaries=icr_summaries(),
+        meshes=expand("results/meshes/{object}.json", object=ICR_OBJECTS),
+    output:
+        table1_csv=report(
+            "results/tables/table1.csv", caption="../report/table1.rst", category="Tables"
+        ),
+        table1_md="results/tables/table1.md",
+        table2_csv=report(
+            "results/tables/table2.csv", caption="../report/table2.rst", category="Tables"
+        ),
+        table2_md="results/tables/table2.md",
+    log:
+        "results/logs/report/tables.log",
+    params:
+        summaries=lambda wildcards, input: icr_root(input),
+        meshes=lambda wildcards, input: folder_of(input.meshes[0]),
+        out=lambda wildcards, output: folder_of(output.table1_csv),
+        config=tables_overrides(),
+    conda:
+        "../envs/icrcage.yaml"
+    shell:
+        "icrcage tables --summaries {params.summaries:q} --meshes {params.meshes:q}"
+        " --out {params.out:q} {params.config:q}"
+        " > {log:q} 2>&1"
+
+
+rule figures:
+    input:
+        mesh="results/meshes/{object}.ply",
+        summary=f"results/icr/{{object}}/theta{FIGURE_THETA}/{MAIN_VARIANT}/summary.json",
+        element_q=f"results/icr/{{object}}/theta{FIGURE_THETA}/{MAIN_VARIANT}/element_q.npz",
+        best_icr=f"results/icr/{{object}}/theta{FIGURE_THETA}/{MAIN_VARIANT}/best_icr.ply",
+    output:
+        fig8=report(
+            "results/figures/fig8_{object}.png",
+            caption="../report/fig8.rst",
+            category="Figures",
+            subcategory="{object}",
+        ),
+        fig9=report(
+            "results/figures/fig9_{object}.png",
+            caption="../report/fig9.rst",
+            category="Figures",
+            subcategory="{object}",
+        ),
+    log:
+        "results/logs/report/figures_{object}.log",
+    params:
+        icr=lambda wildcards, input: folder_of(input.summary),
+        out=lambda wildcards, output: folder_of(output.fig8),
+        config=figures_overrides(),
+    conda:
+        "../envs/icrcage.yaml"
+    shell:
+        "icrcage figures --object {wildcards.object:q} --mesh {input.mesh:q} --icr {params.icr:q}"
+        " --out {params.out:q} {params.config:q} > {log:q} 2>&1"
