@@ -239,3 +239,15 @@ def test_best_triangles_out_of_range(tmp_path, sphere):
     (tmp_path / "icr" / "summary.json").write_text(json.dumps(summary))
     with pytest.raises(UserError, match=r"summary.json: best triangles .* out of range"):
         make_figures("m", ply, tmp_path / "icr", tmp_path / "o", SMALL)
+
+
+def test_stale_regions_npz(tmp_path, sphere):
+    v, f = sphere
+    ply = tmp_path / "m.ply"
+    trimesh.Trimesh(v, f, process=False).export(ply)
+    info = write_icr_dir(tmp_path / "icr", v, f, regions=False)
+    np.savez(tmp_path / "icr" / "regions.npz", **info["masks"], h=2, i=info["i"], j=info["j"])
+    make_figures("m", ply, tmp_path / "icr", tmp_path / "o", SMALL)  # same h, i, j: fine
+    np.savez(tmp_path / "icr" / "regions.npz", **info["masks"], h=5, i=info["i"], j=info["j"])
+    with pytest.raises(UserError, match=r"regions.npz: h=5 but .* h=2"):
+        make_figures("m", ply, tmp_path / "icr", tmp_path / "o", SMALL)

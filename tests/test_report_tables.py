@@ -305,3 +305,18 @@ def test_meshes_check_triangle_counts(tmp_path):
         make_tables(root, tmp_path / "t", meshes_dir=meshes)
     with pytest.raises(UserError, match="no such directory"):
         make_tables(root, tmp_path / "t", meshes_dir=tmp_path / "nope")
+
+
+def test_listed_tables_keep_the_list_order(tmp_path):
+    root = tmp_path / "icr"
+    for obj, n in (("sphere_l", 5120), ("sphere_m", 1280), ("sphere_s", 320)):
+        for theta in (20, 10):
+            write_summary(root, obj, theta, "reference-t1", n_tri=n)
+    write_summary(root, "cube", 10, "reference-t1", n_tri=20000)
+    write_summary(root, "banana", 10, "reference-t1", n_tri=20000)
+    tables = make_tables(root, tmp_path / "t")
+    t2 = tables["table2"]
+    assert list(zip(t2["object"], t2["theta_deg"])) == [
+        ("sphere_s", 10), ("sphere_s", 20), ("sphere_m", 10), ("sphere_m", 20),
+        ("sphere_l", 10), ("sphere_l", 20)]
+    assert list(tables["table1"]["object"]) == ["banana", "cube"]

@@ -149,6 +149,10 @@ def load_regions(icr_dir: Path, vertices: np.ndarray, faces: np.ndarray,
                 masks = {k: npz[k] for k in npz.files}
         except (OSError, ValueError) as exc:
             raise UserError(f"{path}: cannot read ({exc})") from None
+        stale = [k for k in ("h", "i", "j") if k in masks and int(masks[k]) != int(best[k])]
+        if stale:
+            raise UserError(f"{path}: {', '.join(f'{k}={int(masks[k])}' for k in stale)} but summary.json's "
+                            f"best ICR has {', '.join(f'{k}={best[k]}' for k in stale)} (stale regions?)")
         return check_masks(masks, n, str(path))
     from icrcage.icr import from_mesh, icr_regions  # the engine; imported only when needed
 
@@ -250,10 +254,10 @@ def _render(tris: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, out_path: Path
             ax.add_collection3d(Poly3DCollection(tris, facecolors=colours, edgecolors="none",
                                                  linewidths=0.0, antialiased=False))
             if contacts is not None:
-                ax.plot(contacts[:, 0], contacts[:, 1], contacts[:, 2], color="black", lw=1.2,
+                ax.plot(contacts[:, 0], contacts[:, 1], contacts[:, 2], color="black", lw=0.12 * font,
                         ls="--", zorder=5)
-                ax.scatter(contacts[:, 0], contacts[:, 1], contacts[:, 2], s=70, c="black",
-                           edgecolors="white", linewidths=1.5, depthshade=False, zorder=6)
+                ax.scatter(contacts[:, 0], contacts[:, 1], contacts[:, 2], s=70.0 * (font / 10.0) ** 2, c="black",
+                           edgecolors="white", linewidths=0.15 * font, depthshade=False, zorder=6)
                 for idx, p in enumerate(contacts, start=1):
                     ax.text(p[0], p[1], p[2], f"  c{idx}", color="black", fontsize=1.1 * font, zorder=7)
             ax.set_xlim(mid[0] - half, mid[0] + half)
@@ -274,7 +278,7 @@ def _render(tris: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, out_path: Path
             from matplotlib.cm import ScalarMappable
             from matplotlib.colors import Normalize
 
-            cax = fig.add_axes([0.3, 0.06, 0.4, 0.022])
+            cax = fig.add_axes([0.3, 0.085, 0.4, 0.022])
             sm = ScalarMappable(norm=Normalize(vmin=vmin, vmax=vmax), cmap=cmap)
             cb = fig.colorbar(sm, cax=cax, orientation="horizontal")
             cb.set_label(cb_label, fontsize=font)

@@ -2,9 +2,9 @@
 
 The published numbers are carried as package data (``icrcage/report/data/table{1,2}_published.csv``,
 transcribed from the thesis text) so that the regenerated tables can be printed beside them without
-any outside file. Which of our objects corresponds to which published object is *not* fixed here in
-code paths: it is the ``analogues`` mapping of the report config section, whose defaults are
-:data:`DEFAULT_REPORT_CFG` (the workflow's ``config/report/default.yaml`` mirrors them).
+any outside file. Which of our objects is printed beside which published object, and which table it
+goes in, is data: the ``analogues`` and ``tables`` mappings of the report config section, whose
+defaults are :data:`DEFAULT_REPORT_CFG` (the workflow's ``config/report/default.yaml`` mirrors them).
 """
 
 from __future__ import annotations

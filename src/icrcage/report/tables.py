@@ -301,7 +301,11 @@ def build_rows(summaries: pd.DataFrame, cfg: dict[str, Any], published: pd.DataF
 
 
 def split_tables(rows: pd.DataFrame, cfg: dict[str, Any]) -> dict[str, pd.DataFrame]:
-    """Assign rows to the config's tables: listed objects to their table, the rest to the ``"*"`` one."""
+    """Assign rows to the config's tables: listed objects to their table, the rest to the ``"*"`` one.
+
+    A table with a list keeps its objects in the list's order (Sphere S, M, L), the ``"*"`` table is
+    alphabetical; within an object rows go by θ.
+    """
     tables_cfg = cfg["tables"]
     wildcard = [name for name, t in tables_cfg.items() if t.get("objects") == "*"]
     if len(wildcard) > 1:
@@ -326,12 +330,15 @@ def split_tables(rows: pd.DataFrame, cfg: dict[str, Any]) -> dict[str, pd.DataFr
     for name, t in tables_cfg.items():
         if t.get("objects") == "*":
             mask = ~rows["object"].isin(list(listed))
-        else:
-            mask = rows["object"].isin([str(o) for o in t["objects"]])
-            missing = sorted(set(map(str, t["objects"])) - set(rows["object"]))
-            if missing:
-                log.warning("%s: no ICR summaries for %s", name, ", ".join(missing))
-        out[name] = rows[mask].reset_index(drop=True)
+            out[name] = rows[mask].reset_index(drop=True)  # alphabetical, as the thesis's Table 1
+            continue
+        order = {str(o): k for k, o in enumerate(t["objects"])}
+        missing = [o for o in order if o not in set(rows["object"])]
+        if missing:
+            log.warning("%s: no ICR summaries for %s", name, ", ".join(missing))
+        sel = rows[rows["object"].isin(list(order))]
+        rank = sel["object"].map(order).astype(int) * 10**6 + sel.index.to_numpy()  # list order, then θ
+        out[name] = sel.loc[rank.sort_values(kind="stable").index].reset_index(drop=True)
     return out
 
 
