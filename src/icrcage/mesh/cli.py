@@ -1,0 +1,169 @@
+"""``icrcage mesh``: prepare the test objects' meshes from the command line.
+
+    icrcage mesh [object=NAME[,NAME...]] [out=DIR] [-q] [KEY=VALUE ...]
+    python -m icrcage.mesh.cli ...           (the same, without the top-level dispatcher)
+
+``object=`` picks objects (default: all the config names), ``out=`` the output folder (default
+``mesh.out_dir``). Every other ``KEY=VALUE`` is a Hydra override of the whole config tree, e.g.
+``mesh.target_faces=2000`` or ``'mesh.folders=[/data/scans]'``. A bad input prints one line
+``error: <file>: <reason>`` per failed object and the exit status is 2; other objects still run.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+import sys
+
+from icrcage.errors import UserError
+
+__all__ = ["main", "parse_args", "mesh_config"]
+
+USAGE = "usage: icrcage mesh [object=NAME[,NAME...]] [out=DIR] [-q] [KEY=VALUE ...]"
+
+
+class _StderrHandler(logging.StreamHandler):
+    """Writes to whatever ``sys.stderr`` is now, so captured or redirected stderr gets it."""
+
+    def __init__(self):
+        super().__init__(sys.stderr)
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value):
+        pass
+
+
+class _Formatter(logging.Formatter):
+    def format(self, record):
+        prefix = "mesh" if record.levelno < logging.WARNING else record.levelname.lower()
+        return f"{prefix}: {record.getMessage()}"
+
+
+def parse_args(argv: list[str]) -> tuple[list[str] | None, str | None, list[str], bool]:
+    """Split the arguments into (objects or None, out dir or None, overrides, quiet)."""
+    objects, out, overrides, quiet = None, None, [], False
+    for arg in argv:
+        if arg in ("-q", "--quiet"):
+            quiet = True
+        elif arg.startswith("object="):
+            names = [n.strip() for n in arg[len("object="):].strip("[]").split(",") if n.strip()]
+            if not names:
+                raise UserError("object=: no object name given")
+            objects = (objects or []) + names
+        elif arg.startswith("out="):
+            out = arg[len("out="):]
+            if not out:
+                raise UserError("out=: no folder given")
+        elif arg.startswith("-"):
+            raise UserError(f"unknown option {arg!r} ({USAGE})")
+        elif "=" in arg.lstrip("~") or arg.startswith("~"):
+            overrides.append(arg)
+        else:
+            raise UserError(f"unexpected argument {arg!r}: expected KEY=VALUE ({USAGE})")
+    return objects, out, overrides, quiet
+
+
+def _set_path(tree: dict, dotted: str, value, delete: bool) -> None:
+    keys = dotted.split(".")
+    node = tree
+    for key in keys[:-1]:
+        child = node.get(key)
+        if not isinstance(child, dict):
+            child = node[key] = {}
+        node = child
+    if delete:
+        node.pop(keys[-1], None)
+    else:
+        node[keys[-1]] = value
+
+
+def _parse_value(text: str):
+    try:
+        import yaml
+    except ImportError:
+        return text
+    try:
+        return yaml.safe_load(text) if text != "" else ""
+    except yaml.YAMLError:
+        return text
+
+
+def _fallback_config(overrides: list[str]) -> dict:
+    """The ``mesh`` defaults with ``mesh.*`` overrides applied, for when icrcage.config is absent."""
+    from icrcage.mesh.sources import DEFAULT_CONFIG
+
+    cfg = copy.deepcopy(DEFAULT_CONFIG)
+    for item in overrides:
+        delete = item.startswith("~")
+        key, _, value = item.lstrip("~+").partition("=")
+        if not key.startswith("mesh."):
+            raise UserError(f"{item}: only mesh.* overrides work without icrcage.config")
+        _set_path(cfg, key[len("mesh."):], _parse_value(value), delete)
+    return cfg
+
+
+def mesh_config(overrides: list[str]) -> dict:
+    """The ``mesh`` section after ``overrides``, composed by ``icrcage.config`` when present."""
+    try:
+        from icrcage import config
+    except ModuleNotFoundError as exc:
+        if exc.name not in ("icrcage.config",):
+            raise
+        return _fallback_config(overrides)
+    try:
+        cfg = config.compose(list(overrides))
+    except UserError:
+        raise
+    except Exception as exc:  # Hydra's and OmegaConf's own errors are the user's overrides
+        if type(exc).__module__.split(".")[0] in ("hydra", "omegaconf"):
+            raise UserError(f"bad override ({' '.join(str(exc).split())})") from None
+        raise
+    stage = getattr(config, "stage", None)
+    mesh_cfg = stage(cfg, "mesh") if stage is not None else cfg.get("mesh")
+    if not isinstance(mesh_cfg, dict):
+        raise UserError("the config has no mesh section")
+    return mesh_cfg
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run ``icrcage mesh``; returns the exit status (0, or 2 after any ``error:`` line)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if any(a in ("-h", "--help") for a in argv):
+        print(__doc__.strip())
+        return 0
+    log = logging.getLogger("icrcage.mesh")
+    handler = None
+    if not logging.getLogger().handlers and not log.handlers:
+        handler = _StderrHandler()
+        handler.setFormatter(_Formatter())
+        log.addHandler(handler)
+    old_level = log.level
+    try:
+        objects, out, overrides, quiet = parse_args(argv)
+        log.setLevel(logging.WARNING if quiet else logging.INFO)
+        mesh_cfg = mesh_config(overrides)
+        out_dir = out or mesh_cfg.get("out_dir") or "results/meshes"
+        from icrcage.mesh.prepare import run_mesh_stage
+
+        done, failed = run_mesh_stage(mesh_cfg, out_dir, objects)
+        for exc in failed.values():
+            print(f"error: {exc}", file=sys.stderr)
+        if len(done) + len(failed) > 1:
+            log.info("prepared %d of %d objects in %s", len(done), len(done) + len(failed),
+                     out_dir)
+        return 2 if failed else 0
+    except UserError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        log.setLevel(old_level)
+        if handler is not None:
+            log.removeHandler(handler)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
