@@ -13,7 +13,9 @@ import numpy as np
 
 try:
     import numba
-    from numba import njit, prange
+    from numba import njit, prange, types
+    from numba.cpython.unsafe.numbers import trailing_zeros
+    from numba.extending import intrinsic
 except ImportError as exc:  # pragma: no cover - numba is in the base lock
     raise ImportError("the ICR engine needs numba: install the project's environment.lock") from exc
 
@@ -57,19 +59,27 @@ def quality_key(n1, n2):
     return 4 * (n1 + n2) - 3 * diff
 
 
+@intrinsic
+def _ctpop64(typingctx, x):
+    """LLVM's ctpop on a uint64 (one instruction where the CPU has it)."""
+    if x != types.uint64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.ctpop(args[0])
+
+    return types.uint64(types.uint64), codegen
+
+
 @njit(inline="always", cache=True)
 def _popcount(x):
-    # SWAR popcount on uint64; numba has no portable intrinsic for it.
-    x = x - ((x >> np.uint64(1)) & np.uint64(0x5555555555555555))
-    x = (x & np.uint64(0x3333333333333333)) + ((x >> np.uint64(2)) & np.uint64(0x3333333333333333))
-    x = (x + (x >> np.uint64(4))) & np.uint64(0x0F0F0F0F0F0F0F0F)
-    return np.int64((x * np.uint64(0x0101010101010101)) >> np.uint64(56))
+    return np.int64(_ctpop64(x))
 
 
 @njit(inline="always", cache=True)
 def _ctz(x):
     # Index of the lowest set bit of a non-zero uint64.
-    return _popcount((x & (~x + U1)) - U1)
+    return np.int64(trailing_zeros(x))
 
 
 @njit(cache=True)
@@ -489,37 +499,43 @@ def scan_pairs(pairs, lo, hi, size, order, element_key, row_count, row_key, row_
 
     ``order`` maps the engine's element order back to the caller's indices, so that ties are broken
     on the caller's numbering. Updates ``element_key`` (best 3Q per element) in place.
+
+    With N_a fixed, 3Q = 4 (N_a + N_b) - 3 |N_a - N_b| grows strictly with N_b, so the best partner
+    is the one with the largest ball, and among those the lowest original index (which also gives
+    the lowest (i, j) pair): one comparison per partner instead of a quality per partner.
     """
     n = pairs.shape[0]
     for t in prange(nthreads):
         for a in range(t, n, nthreads):
             count = 0
-            bk = -1
-            bi = -1
-            bj = -1
-            na = size[a]
-            oa = order[a]
+            best_n = -1
+            best_o = -1
             for k in range(lo[a], hi[a]):
                 word = pairs[a, k]
+                if word == ZERO:
+                    continue
+                count += _popcount(word)
+                base = k << 6
                 while word != ZERO:
-                    bit = _ctz(word)
+                    b = base + _ctz(word)
                     word &= word - U1
-                    b = (k << 6) + bit
-                    count += 1
-                    key = quality_key(na, size[b])
-                    ob = order[b]
-                    i = oa if oa < ob else ob
-                    j = ob if oa < ob else oa
-                    if key > bk or (key == bk and (i < bi or (i == bi and j < bj))):
-                        bk = key
-                        bi = i
-                        bj = j
+                    nb = size[b]
+                    if nb > best_n or (nb == best_n and order[b] < best_o):
+                        best_n = nb
+                        best_o = order[b]
             row_count[a] = count
-            row_key[a] = bk
-            row_i[a] = bi
-            row_j[a] = bj
-            if bk > element_key[oa]:
-                element_key[oa] = bk
+            if count == 0:
+                row_key[a] = -1
+                row_i[a] = -1
+                row_j[a] = -1
+                continue
+            oa = order[a]
+            key = quality_key(size[a], best_n)
+            row_key[a] = key
+            row_i[a] = min(oa, best_o)
+            row_j[a] = max(oa, best_o)
+            if key > element_key[oa]:
+                element_key[oa] = key
 
 
 def set_threads(threads: int) -> int:

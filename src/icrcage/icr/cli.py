@@ -42,8 +42,17 @@ def run(mesh: str, theta: float, backend: str = "cpu", threads: int | None = Non
     from .engine import run_icr, warm_up
     from .outputs import theta_label, write_icr_outputs
 
+    from ..geometry.force_closure import cos2_of
+    from .engine import BACKENDS
+
     if repeats < 1:
         raise UserError(f"--repeats must be at least 1, got {repeats}")
+    if backend not in BACKENDS:
+        raise UserError(f"unknown ICR backend {backend!r} (choose from {', '.join(BACKENDS)})")
+    try:
+        cos2_of(theta)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
     vertices, faces = load_mesh(mesh)
     try:
         elements = from_mesh(vertices, faces)

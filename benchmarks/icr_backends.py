@@ -1,0 +1,146 @@
+"""Benchmark of the ICR back-ends on the ~20k-triangle meshes (thesis Table 1 sizes).
+
+Times every back-end variant on every mesh, side by side in one process, ``--repeats`` times
+(median reported, at least 3), and prints the speed-ups against ``reference`` measured in the same
+run. Meshes come from the mesh stage (``results/meshes/<object>.ply``); missing ones are prepared
+first. Writes ``results/benchmarks/icr_backends.{csv,md,json}``.
+
+    python benchmarks/icr_backends.py                       # all ~20k meshes at theta = 20
+    python benchmarks/icr_backends.py --objects banana sphere --thetas 10 20
+    python benchmarks/icr_backends.py --large 100000        # + one 100k-triangle mesh, cpu-t2 only
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import logging
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+
+from icrcage.icr import from_mesh, run_icr
+from icrcage.icr.engine import warm_up
+from icrcage.mesh.io import load_mesh
+from icrcage.mesh.prepare import prepare_object
+from icrcage.mesh.sources import DEFAULT_CONFIG
+
+LARGE = ["sphere", "cube", "banana", "pitcher_base", "cup", "tomato_soup_can", "mustard_bottle",
+         "bleach_cleanser", "orange", "power_drill"]
+VARIANTS = ["reference-t1", "cpu-t1", "cpu-t2"]
+
+
+def mesh_path(name: str, mesh_dir: Path, target: int | None = None) -> Path:
+    """The prepared mesh of ``name`` (prepared now if missing)."""
+    stem = name if target is None else f"{name}_{target}"
+    path = mesh_dir / f"{stem}.ply"
+    if not path.exists():
+        cfg = copy.deepcopy(DEFAULT_CONFIG)
+        if target is not None:
+            cfg["target_faces"] = target
+            cfg["objects"][stem] = dict(cfg["objects"][name])
+        prepare_object(stem, cfg, mesh_dir)
+    return path
+
+
+def time_variant(el, theta: float, variant: str, repeats: int) -> tuple[list[float], dict]:
+    backend, threads = variant.rsplit("-t", 1)
+    times, result = [], None
+    for _ in range(repeats):
+        res = run_icr(el, theta, backend=backend, threads=int(threads))
+        times.append(res.timing_s["total"])
+        if result is None:
+            result = res
+        elif res.levels != result.levels or res.best != result.best:
+            raise RuntimeError(f"{variant}: repeated runs disagree")
+    return times, result
+
+
+def machine() -> str:
+    try:
+        cpu = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo")
+                   if line.startswith("model name"))
+    except (OSError, StopIteration):
+        cpu = platform.processor()
+    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--objects", nargs="+", default=LARGE)
+    p.add_argument("--thetas", nargs="+", type=float, default=[20.0])
+    p.add_argument("--variants", nargs="+", default=VARIANTS)
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--meshes", type=Path, default=Path("results/meshes"))
+    p.add_argument("--out", type=Path, default=Path("results/benchmarks"))
+    p.add_argument("--large", type=int, default=None,
+                   help="also run cpu-t2 once on banana remeshed to this many triangles")
+    args = p.parse_args(argv)
+    if args.repeats < 3:
+        p.error("--repeats must be at least 3 (medians of fewer runs are noise)")
+    logging.basicConfig(level=logging.WARNING, format="%(message)s")
+    for variant in args.variants:
+        backend, threads = variant.rsplit("-t", 1)
+        warm_up(backend, int(threads))
+
+    rows = []
+    for name in args.objects:
+        vertices, faces = load_mesh(mesh_path(name, args.meshes))
+        el = from_mesh(vertices, faces)
+        for theta in args.thetas:
+            row = {"object": name, "triangles": el.n, "theta_deg": theta}
+            for variant in args.variants:
+                times, res = time_variant(el, theta, variant, args.repeats)
+                row[f"{variant}_ms"] = 1000 * statistics.median(times)
+                row[f"{variant}_runs_ms"] = [round(1000 * t, 2) for t in times]
+                row["best_h"], row["best_n1"], row["best_n2"] = (
+                    res.best["h"], res.best["n1"], res.best["n2"]) if res.best else (None,) * 3
+                row["levels"] = len(res.levels)
+                row["h0_pairs"] = res.levels[0]["pairs"] if res.levels else 0
+            if "reference-t1" in args.variants:
+                for variant in args.variants:
+                    if variant != "reference-t1":
+                        row[f"speedup_{variant}"] = row["reference-t1_ms"] / row[f"{variant}_ms"]
+            print(json.dumps({k: v for k, v in row.items() if not k.endswith("runs_ms")}),
+                  flush=True)
+            rows.append(row)
+    table = pd.DataFrame(rows)
+    summary = {"machine": machine(), "command": " ".join([sys.executable, *sys.argv]),
+               "repeats": args.repeats, "date": time.strftime("%Y-%m-%d %H:%M:%S")}
+    try:
+        summary["commit"] = subprocess.run(["git", "rev-parse", "--short", "HEAD"],
+                                           capture_output=True, text=True).stdout.strip()
+    except OSError:
+        pass
+    for variant in args.variants:
+        col = f"speedup_{variant}"
+        if col in table:
+            summary[f"median_{col}"] = float(table[col].median())
+    if args.large:
+        vertices, faces = load_mesh(mesh_path("banana", args.meshes, target=args.large))
+        el = from_mesh(vertices, faces)
+        res = run_icr(el, 20.0, backend="cpu", threads=2)
+        summary["large"] = {"triangles": el.n, "theta_deg": 20.0, "variant": "cpu-t2",
+                            "total_s": res.timing_s["total"], "peak_rss_mb": res.peak_rss_mb,
+                            "best": res.best, "levels": len(res.levels)}
+        print(json.dumps(summary["large"]), flush=True)
+    args.out.mkdir(parents=True, exist_ok=True)
+    table.to_csv(args.out / "icr_backends.csv", index=False)
+    shown = table[[c for c in table.columns if not c.endswith("runs_ms")]]
+    (args.out / "icr_backends.md").write_text(shown.to_markdown(index=False, floatfmt=".2f") + "\n")
+    (args.out / "icr_backends.json").write_text(json.dumps(
+        {"summary": summary, "rows": rows}, indent=2, default=float) + "\n")
+    print(shown.to_markdown(index=False, floatfmt=".2f"))
+    print(json.dumps(summary, indent=2, default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
