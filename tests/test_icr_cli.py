@@ -1,0 +1,94 @@
+"""`icrcage icr MESH --theta DEG ...`: the summary layout and one-line errors."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from icrcage.mesh.io import write_ply
+from icrcage.mesh.primitives import ico_sphere
+
+SUMMARY_KEYS = {"n_triangles", "theta_deg", "backend", "threads", "levels", "best", "timing_s",
+                "peak_rss_mb", "degenerate_triangles", "saturated"}
+
+
+def icrcage(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "icrcage.cli", *map(str, args)], cwd=cwd,
+                          capture_output=True, text=True, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def sphere_m(tmp_path_factory):
+    path = tmp_path_factory.mktemp("mesh") / "sphere_m.ply"
+    write_ply(path, *ico_sphere(8))
+    return path
+
+
+def test_summary_layout_and_outputs(sphere_m, tmp_path):
+    out = tmp_path / "run"
+    proc = icrcage("icr", sphere_m, "--theta", 20, "--backend", "cpu", "--threads", 1,
+                   "--out", out, "--repeats", 2, "--no-track")
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert SUMMARY_KEYS <= set(summary)
+    assert summary["n_triangles"] == 1280 and summary["threads"] == 1
+    assert set(summary["timing_s"]) == {"s0", "expand", "total"}
+    assert len(summary["timing_runs_s"]) == 2
+    best = summary["best"]
+    assert set(best) == {"h", "i", "j", "n1", "n2", "q", "contact_1", "contact_2"}
+    assert (best["h"], best["n1"], best["n2"]) == (4, 29, 29)  # Table 2, Sphere M, theta 20
+    # The grasp is the two region centres, on opposite sides of the unit sphere.
+    c1, c2 = np.array(best["contact_1"]), np.array(best["contact_2"])
+    assert np.linalg.norm(c1 - c2) > 1.9
+    for level in summary["levels"]:
+        assert set(level) == {"h", "pairs", "best"} and level["pairs"] > 0
+    q = np.load(out / "element_q.npz")["element_q"]
+    assert q.shape == (1280,) and q.max() == pytest.approx(best["q"])
+    header = (out / "best_icr.ply").read_bytes()[:400].decode("ascii", "replace")
+    assert "property double x" in header and "property uchar red" in header
+
+
+def test_progress_is_logged(sphere_m, tmp_path):
+    proc = icrcage("icr", sphere_m, "--theta", 15, "--out", tmp_path / "r", "--no-track")
+    assert proc.returncode == 0
+    assert "level h=0" in proc.stderr and "level h=2" in proc.stderr
+
+
+@pytest.mark.parametrize("content,reason", [
+    (b"", "empty"),
+    (b"\x00\x01garbage" * 50, ""),
+    (b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+     b"property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
+     b"0 0 0\n1 nan 0\n0 1 0\n3 0 1 2\n", "NaN"),
+])
+def test_bad_mesh_gives_one_line_and_no_output(tmp_path, content, reason):
+    bad = tmp_path / "bad.ply"
+    bad.write_bytes(content)
+    out = tmp_path / "out"
+    proc = icrcage("icr", bad, "--theta", 20, "--out", out, "--no-track")
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: {bad}:"), proc.stderr
+    assert reason in lines[0]
+    assert "Traceback" not in proc.stderr
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("args,reason", [
+    (["--theta", 95], "half-angle"),
+    (["--theta", 20, "--backend", "gpu"], "backend"),
+    (["--theta", 20, "--threads", 0], "threads"),
+])
+def test_impossible_options(sphere_m, tmp_path, args, reason):
+    proc = icrcage("icr", sphere_m, *args, "--out", tmp_path / "o", "--no-track")
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines()[-1].startswith("error: ")
+    assert reason in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_missing_file(tmp_path):
+    proc = icrcage("icr", tmp_path / "nope.ply", "--theta", 20, "--no-track")
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == f"error: {tmp_path / 'nope.ply'}: no such file"
