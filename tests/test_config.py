@@ -50,7 +50,10 @@ def test_default_is_paper(paper):
 
 def test_quick_is_small(quick):
     assert quick["name"] == "quick"
-    assert sorted(quick["mesh"]["objects"]) == ["banana", "sphere_m", "sphere_s"]
+    from icrcage.mesh.sources import object_names
+
+    assert object_names(quick["mesh"]) == ["sphere_s", "sphere_m", "banana"]
+    assert quick["mesh"]["objects"]["banana"]["remesh"] is True
     assert quick["mesh"]["target_faces"] == 2000
     assert quick["icr"]["thetas"] == [10, 20]
     assert quick["icr"]["timing"]["repeats"] == 1
@@ -70,14 +73,15 @@ def test_override_reaches_stage_section():
 
 def test_to_overrides_round_trip(quick):
     """A rule's narrowed section, passed as ++overrides, reaches the stage CLI unchanged."""
-    section = {k: v for k, v in quick["mesh"].items() if k != "objects"}
+    section = {k: v for k, v in quick["mesh"].items() if k not in ("objects", "cloud")}
     section["objects"] = {"banana": quick["mesh"]["objects"]["banana"]}
     overrides = icfg.to_overrides("mesh", section) + icfg.to_overrides("report", quick["report"])
     cfg = icfg.compose(overrides)
     assert cfg["mesh"]["target_faces"] == 2000
     assert cfg["mesh"]["objects"]["banana"] == quick["mesh"]["objects"]["banana"]
     assert cfg["report"] == quick["report"]
-    odd = {"s": "a b 'c'", "n": None, "f": 0.5, "l": [1, "x y"], "star": "*", "t": "true"}
+    odd = {"s": "a b 'c'", "n": None, "f": 0.5, "l": [1, "x y"], "star": "*", "t": "true",
+           "q": 'say "hi"', "bs": "a\\b", "end": "c:\\", "esc": 'x\\"y', "empty": ""}
     assert icfg.compose(icfg.to_overrides("report.extra", odd))["report"]["extra"] == odd
 
 

@@ -9,9 +9,3 @@ icr:
   thetas: [10, 20]
   timing:
     repeats: 1
-report:
-  tables:
-    table1:
-      objects: [banana]
-    table2:
-      objects: [sphere_s, sphere_m]

@@ -1,10 +1,19 @@
-# Mesh section of the quick experiment: three small objects (selected by config/experiment/quick.yaml).
-# A separate option because a preset can add keys to `objects` but not remove them.
+# Mesh section of the quick experiment (config/experiment/quick.yaml): sphere_s, sphere_m and
+# banana remeshed to 2000 triangles. The other objects of the default option are switched off
+# (an object set to null is skipped).
+defaults:
+  - default
+  - _self_
+
 target_faces: 2000
-min_component_fraction: 0.001
 objects:
-  sphere_s: {source: icosphere, grid: 4, remesh: false}
-  sphere_m: {source: icosphere, grid: 8, remesh: false}
-  banana: {source: ycb, name: banana, remesh: true}
-folders: []
-clouds: []
+  sphere_l: null
+  sphere: null
+  cube: null
+  pitcher_base: null
+  cup: null
+  tomato_soup_can: null
+  mustard_bottle: null
+  bleach_cleanser: null
+  orange: null
+  power_drill: null

@@ -1,11 +1,44 @@
 # Report stage: results/tables/table{1,2}.{csv,md} (icrcage tables) and
 # results/figures/fig8_<object>.png, fig9_<object>.png (icrcage figures).
+# Mirrors icrcage.report.published.DEFAULT_REPORT_CFG (the report code merges this over it).
+
+# variant role -> folder name under results/icr/<object>/theta<theta>/ (see icr.timing.backends)
+variants:
+  reference: reference-t1
+  cpu_t1: cpu-t1
+  cpu_t2: cpu-t2
+  cuda: cuda-t1
+# output table -> title and objects; "*" = every summarised object that no other table names
 tables:
-  table1:                   # thesis Table 1: large objects
-    objects: [banana, cube, cup, pitcher_base, tomato_soup_can, mustard_bottle, bleach_cleanser,
-              orange, power_drill, sphere]
-  table2:                   # thesis Table 2: spheres of growing size
+  table1:
+    title: Result and runtime comparison for large objects
+    objects: "*"
+  table2:
+    title: Result and runtime comparison for spherical objects with vary size
     objects: [sphere_s, sphere_m, sphere_l]
+# our object -> the published object printed beside it (same_object: the thesis's own shape;
+# otherwise a YCB stand-in for the thesis's KIT/Artec scan named by origin); null: none
+analogues:
+  sphere_s: {published: Sphere S, same_object: true, origin: Blender}
+  sphere_m: {published: Sphere M, same_object: true, origin: Blender}
+  sphere_l: {published: Sphere L, same_object: true, origin: Blender}
+  sphere: {published: Sphere, same_object: true, origin: Blender}
+  cube: {published: Cube, same_object: true, origin: Blender}
+  banana: {published: Banana, same_object: false, origin: Artec}
+  orange: {published: Melon, same_object: false, origin: Artec}
+  pitcher_base: {published: Pitcher, same_object: false, origin: KIT}
+  cup: {published: Cup, same_object: false, origin: KIT}
+  tomato_soup_can: {published: Tin, same_object: false, origin: KIT}
+  mustard_bottle: {published: Shower Gel, same_object: false, origin: KIT}
+  bleach_cleanser: {published: Deodorant, same_object: false, origin: KIT}
+  power_drill: null
+# figures 8 and 9
 figures:
-  objects: null             # objects with figures 8 and 9; null = every ICR object
-  dpi: 150
+  objects: null             # objects drawn; null = every ICR object
+  width_px: 1600
+  height_px: 800
+  dpi: 100
+  mesh_alpha: 0.12
+  region_alpha: 0.95
+  elev_deg: 20.0
+  azim_offset_deg: 50.0

@@ -170,7 +170,9 @@ def _hydra_value(value: Any) -> str:
             "inf",
         ):
             return value
-        return "'" + value.replace("\\", "\\\\").replace("'", "\\'") + "'"
+        # Hydra's quoted strings: escape quotes, and backslashes only before a quote or the end.
+        escaped = re.sub(r'(\\*)("|$)', lambda m: m[1] * 2 + ("\\" + m[2] if m[2] else ""), value)
+        return f'"{escaped}"'
     if isinstance(value, Mapping):
         return "{" + ",".join(f"{k}:{_hydra_value(v)}" for k, v in value.items()) + "}"
     if isinstance(value, (list, tuple)):

@@ -34,7 +34,7 @@ import math
 import os
 import random
 import time
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 from urllib.parse import parse_qsl, urlencode
@@ -371,13 +371,16 @@ def end_parent_run(
     run_id: str | None,
     status: str = "FINISHED",
     tracking: Mapping[str, Any] | None = None,
-    log_file: str | os.PathLike | None = None,
+    log_file: str | os.PathLike | Iterable[str | os.PathLike] | None = None,
 ) -> None:
-    """Mark the parent run ``FINISHED`` or ``FAILED`` (attaching Snakemake's log file if given)."""
+    """Mark the parent run ``FINISHED`` or ``FAILED``, attaching Snakemake's log file(s) if given."""
     if not run_id:
         return
     cfg = settings(tracking)
     c = client(cfg["uri"])
-    if log_file and Path(log_file).is_file():
-        _retry(c.log_artifact, run_id, str(log_file), "snakemake")
+    if isinstance(log_file, (str, os.PathLike)):
+        log_file = [log_file]
+    for path in log_file or ():
+        if path and Path(path).is_file():
+            _retry(c.log_artifact, run_id, str(path), "snakemake")
     _retry(c.set_terminated, run_id, status)

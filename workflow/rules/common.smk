@@ -85,10 +85,13 @@ def folder_of(path):
 
 
 def mesh_overrides(name):
-    """The mesh section narrowed to one object (global keys + objects.<name> when listed)."""
-    section = {k: v for k, v in MESH.items() if k != "objects"}
-    if name in MESH["objects"]:
+    """The mesh section narrowed to one object: the global settings and objects.<name>, or the
+    folders/clouds when the object is a file found there (out_dir: the rule passes out=)."""
+    section = {k: v for k, v in MESH.items() if k not in ("objects", "folders", "clouds", "out_dir")}
+    if MESH["objects"].get(name) is not None:
         section["objects"] = {name: MESH["objects"][name]}
+    else:
+        section.update(folders=MESH["folders"], clouds=MESH["clouds"])
     return icfg.to_overrides("mesh", section)
 
 

@@ -4,6 +4,7 @@ rule icr:
     output:
         summary="results/icr/{object}/theta{theta}/{variant}/summary.json",
         element_q="results/icr/{object}/theta{theta}/{variant}/element_q.npz",
+        regions="results/icr/{object}/theta{theta}/{variant}/regions.npz",
         best_icr="results/icr/{object}/theta{theta}/{variant}/best_icr.ply",
     log:
         "results/logs/icr/{object}/theta{theta}/{variant}.log",

@@ -5,8 +5,9 @@ rule mesh:
     log:
         "results/logs/mesh/{object}.log",
     params:
+        out=lambda wildcards, output: folder_of(output.ply),
         config=lambda wildcards: mesh_overrides(wildcards.object),
     conda:
         "../envs/icrcage.yaml"
     shell:
-        "icrcage mesh object={wildcards.object:q} {params.config:q} > {log:q} 2>&1"
+        "icrcage mesh object={wildcards.object:q} out={params.out:q} {params.config:q} > {log:q} 2>&1"

@@ -31,6 +31,7 @@ rule figures:
         mesh="results/meshes/{object}.ply",
         summary=f"results/icr/{{object}}/theta{FIGURE_THETA}/{MAIN_VARIANT}/summary.json",
         element_q=f"results/icr/{{object}}/theta{FIGURE_THETA}/{MAIN_VARIANT}/element_q.npz",
+        regions=f"results/icr/{{object}}/theta{FIGURE_THETA}/{MAIN_VARIANT}/regions.npz",
         best_icr=f"results/icr/{{object}}/theta{FIGURE_THETA}/{MAIN_VARIANT}/best_icr.ply",
     output:
         fig8=report(

@@ -1,0 +1,231 @@
+"""The Snakemake workflow: lint, the DAGs of both experiments, the top-level CLI, and an end-to-end
+run of the quick experiment (marked ``workflow``; select it with ``-m workflow``, skip it with
+``-m "not workflow"``).
+
+The end-to-end run copies the workflow (Snakefile, config/, workflow/, profiles/) into a temporary
+folder and runs ``snakemake --cores 2 --config overrides="experiment=quick"`` there, with the
+``icrcage`` of this interpreter's environment; results and the MLflow store stay in that folder.
+``ICRCAGE_TEST_CORES`` changes the core count (e.g. 4, for four concurrent stage runs).
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from icrcage import tracking
+
+REPO = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+WORKFLOW_FILES = ("Snakefile", "config", "workflow", "profiles")
+
+
+def _env() -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items()
+           if k not in (tracking.ENV_URI, tracking.ENV_PARENT, tracking.ENV_ENABLED,
+                        "ICRCAGE_CONFIG_DIR", "SNAKEMAKE_PROFILE")}
+    env["PATH"] = f"{BIN}{os.pathsep}{env.get('PATH', '')}"
+    return env
+
+
+def snakemake(*args: str, cwd: Path = REPO, timeout: float = 600) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "snakemake", *args],
+        cwd=cwd, env=_env(), capture_output=True, text=True, timeout=timeout,
+    )
+
+
+def icrcage(*args: str, cwd: Path = REPO) -> subprocess.CompletedProcess:
+    exe = shutil.which("icrcage", path=_env()["PATH"])
+    cmd = [exe] if exe else [sys.executable, "-m", "icrcage.cli"]
+    return subprocess.run([*cmd, *args], cwd=cwd, env=_env(), capture_output=True, text=True,
+                          timeout=120)
+
+
+def job_counts(output: str) -> dict[str, int]:
+    """The "Job stats" table of a dry run: rule -> count (empty when nothing is to be done)."""
+    counts: dict[str, int] = {}
+    if "Job stats:" not in output:
+        return counts
+    table = output.split("Job stats:", 1)[1]
+    for line in table.splitlines()[3:]:
+        m = re.fullmatch(r"(\w+)\s+(\d+)", line.strip())
+        if not m:
+            break
+        if m[1] != "total":
+            counts[m[1]] = int(m[2])
+    return counts
+
+
+def dry_run(overrides: str, cwd: Path = REPO) -> dict[str, int]:
+    res = snakemake("-n", "--config", f"overrides={overrides}", cwd=cwd)
+    assert res.returncode == 0, res.stdout + res.stderr
+    return job_counts(res.stdout + res.stderr)
+
+
+# ---- fast checks --------------------------------------------------------------------------
+
+
+def test_lint_is_clean():
+    res = snakemake("--lint")
+    out = res.stdout + res.stderr
+    assert res.returncode == 0, out
+    assert "Congratulations, your workflow is in a good condition!" in out
+    assert "Lints for" not in out
+
+
+def test_default_profile_is_found():
+    res = snakemake("-n", "--config", "overrides=experiment=quick")
+    assert "workflow specific profile profiles/default" in res.stdout + res.stderr
+
+
+def test_paper_dag():
+    counts = dry_run("")
+    # 13 objects; 3 thetas x 3 variants (cpu-t2 is both the main and a timed variant)
+    assert counts == {"mesh": 13, "icr": 13 * 3 * 3, "tables": 1, "figures": 13, "all": 1}
+
+
+def test_quick_dag_and_sweeps():
+    assert dry_run("experiment=quick") == {"mesh": 3, "icr": 18, "tables": 1, "figures": 3, "all": 1}
+    # a sweep over thetas: one folder per value
+    assert dry_run("experiment=quick icr.thetas=[10,15,20,25]")["icr"] == 3 * 4 * 3
+    # another main variant adds one per object and theta
+    assert dry_run("experiment=quick icr.threads=1 icr.backend=reference "
+                   "icr.timing.backends=[cpu-t1]")["icr"] == 3 * 2 * 2
+
+
+def test_impossible_override_fails_in_one_line():
+    res = snakemake("-n", "--config", "overrides=experiment=quick icr.thetas=[10,95]")
+    assert res.returncode != 0
+    assert "icr.thetas: theta=95 is outside (0, 90) degrees" in res.stdout + res.stderr
+
+
+def test_cli_help_lists_stages():
+    res = icrcage("--help")
+    assert res.returncode == 0
+    for stage in ("mesh", "icr", "tables", "figures"):
+        assert re.search(rf"^\s+{stage}\s", res.stdout, re.M), res.stdout
+
+
+def test_cli_user_error_is_one_line():
+    res = icrcage("mesh", "experiment=nope")
+    assert res.returncode == 2
+    assert res.stderr.strip() == "error: unknown experiment 'nope' (choose from: paper, quick)"
+    res = icrcage("nope")
+    assert res.returncode == 2 and res.stderr.startswith("error: unknown stage 'nope'")
+    assert "Traceback" not in res.stderr
+
+
+def test_cli_dispatch_in_process(monkeypatch, capsys):
+    from icrcage import cli
+    from icrcage.errors import UserError
+
+    calls = []
+
+    class Fake:
+        @staticmethod
+        def main(argv):
+            calls.append(argv)
+            if argv[-1] == "bad":
+                raise UserError("x.ply: broken")
+            return 0
+
+    monkeypatch.setitem(sys.modules, "icrcage.report.cli", Fake)
+    assert cli.main(["tables", "--out", "o"]) == 0
+    assert cli.main(["figures", "bad"]) == 2
+    assert calls == [["tables", "--out", "o"], ["figures", "bad"]]
+    assert capsys.readouterr().err.strip().splitlines()[-1] == "error: x.ply: broken"
+
+
+# ---- end to end ---------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    """The quick experiment, run once in a temporary copy of the workflow."""
+    work = tmp_path_factory.mktemp("workflow")
+    for name in WORKFLOW_FILES:
+        src = REPO / name
+        (shutil.copytree if src.is_dir() else shutil.copy2)(src, work / name)
+    cores = os.environ.get("ICRCAGE_TEST_CORES", "2")
+    res = snakemake("--cores", cores, "--config", "overrides=experiment=quick", cwd=work,
+                    timeout=1200)
+    logs = "\n".join(f"--- {p}\n{p.read_text()[-2000:]}"
+                     for p in sorted((work / "results" / "logs").rglob("*.log"))
+                     if res.returncode != 0)
+    assert res.returncode == 0, res.stdout[-4000:] + res.stderr[-8000:] + logs
+    return work, res
+
+
+@pytest.mark.workflow
+def test_quick_tables_and_figures(quick_run):
+    work, _ = quick_run
+    results = work / "results"
+    for n in (1, 2):
+        with open(results / "tables" / f"table{n}.csv", newline="") as fh:
+            rows = list(csv.DictReader(line for line in fh if not line.startswith("#")))
+        assert rows, f"table{n}.csv has no rows"
+        assert (results / "tables" / f"table{n}.md").stat().st_size > 0
+    objects = {r["object"] for r in csv.DictReader(
+        line for line in open(results / "tables" / "table2.csv") if not line.startswith("#"))}
+    assert objects == {"sphere_s", "sphere_m"}
+    for obj in ("sphere_s", "sphere_m", "banana"):
+        for n in (8, 9):
+            png = results / "figures" / f"fig{n}_{obj}.png"
+            assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", png
+        for theta in (10, 20):
+            for variant in ("cpu-t2", "cpu-t1", "reference-t1"):
+                assert (results / "icr" / obj / f"theta{theta}" / variant / "summary.json").is_file()
+
+
+@pytest.mark.workflow
+def test_quick_mlflow_runs(quick_run):
+    work, _ = quick_run
+    assert (work / "results" / "mlflow.db").is_file()
+    uri = f"sqlite:///{work / 'results' / 'mlflow.db'}"
+    c = tracking.client(tracking.normalize_uri(uri))
+    exp = c.get_experiment_by_name("icrcage")
+    assert exp is not None
+    runs = c.search_runs([exp.experiment_id], max_results=1000)
+    parents = [r for r in runs if r.data.tags.get("icrcage.stage") == "pipeline"]
+    assert len(parents) == 1
+    parent = parents[0]
+    assert parent.info.status == "FINISHED"
+    assert parent.data.tags["icrcage.experiment"] == "quick"
+    assert parent.data.params["icr.thetas"] == "[10, 20]"
+    assert [a.path for a in c.list_artifacts(parent.info.run_id)] == ["snakemake"]
+    children = [r for r in runs if r.data.tags.get("mlflow.parentRunId") == parent.info.run_id]
+    assert all(r.info.status == "FINISHED" for r in children)
+    stages: dict[str, int] = {}
+    for r in children:
+        stages[r.data.tags.get("icrcage.stage")] = stages.get(r.data.tags.get("icrcage.stage"), 0) + 1
+        assert c.list_artifacts(r.info.run_id), f"{r.info.run_name}: no artifacts"
+    assert stages == {"mesh": 3, "icr": 18, "tables": 1, "figures": 3}, stages
+    assert len(runs) == 1 + len(children), "a stage run is not nested under the parent"
+
+
+@pytest.mark.workflow
+def test_quick_rerun_triggers(quick_run):
+    """Nothing to redo; a changed key reruns exactly the jobs whose section it touches."""
+    work, _ = quick_run
+    assert dry_run("experiment=quick", cwd=work) == {}
+    # figures only: their theta (the ICR results at theta 10 exist already)
+    assert dry_run("experiment=quick icr.figure_theta=10", cwd=work) == {"figures": 3, "all": 1}
+    # figures only: a drawing setting
+    assert dry_run("experiment=quick report.figures.dpi=50", cwd=work) == {"figures": 3, "all": 1}
+    # tables only: a table title
+    assert dry_run("experiment=quick report.tables.table1.title=T1", cwd=work) == {
+        "tables": 1, "all": 1}
+    # timing repeats: the timed ICR runs and what reads them; meshes untouched
+    counts = dry_run("experiment=quick icr.timing.repeats=2", cwd=work)
+    assert counts == {"icr": 18, "tables": 1, "figures": 3, "all": 1}
+    # one more theta: only the new ICR folders, then the tables
+    assert dry_run("experiment=quick icr.thetas=[10,20,15]", cwd=work) == {
+        "icr": 9, "tables": 1, "all": 1}
