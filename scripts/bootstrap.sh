@@ -46,11 +46,15 @@ fi
 
 # --- system library for Open3D ------------------------------------------------------------
 has_libusb() {
-  local ldc
-  ldc=$(command -v ldconfig || echo /sbin/ldconfig)
-  if [[ -x "$ldc" ]] && "$ldc" -p 2>/dev/null | grep -q 'libusb-1\.0\.so\.0'; then return 0; fi
-  local d
-  for d in /lib/x86_64-linux-gnu /usr/lib/x86_64-linux-gnu /usr/lib64 /lib64 /usr/lib /usr/local/lib; do
+  # the loader cache can list a file that was removed since: check the file itself too
+  local ldc p d
+  ldc=$(command -v ldconfig 2>/dev/null || echo /sbin/ldconfig)
+  if [[ -x "$ldc" ]]; then
+    while read -r p; do
+      [[ -n "$p" && -e "$p" ]] && return 0
+    done < <("$ldc" -p 2>/dev/null | sed -n 's/^[[:space:]]*libusb-1\.0\.so\.0 (.*) => //p')
+  fi
+  for d in /usr/lib/x86_64-linux-gnu /lib/x86_64-linux-gnu /usr/lib64 /lib64 /usr/lib /usr/local/lib; do
     [[ -e "$d/libusb-1.0.so.0" ]] && return 0
   done
   return 1
@@ -58,9 +62,13 @@ has_libusb() {
 if ! has_libusb; then
   if [[ $(id -u) -eq 0 ]] && command -v apt-get >/dev/null 2>&1; then
     log "system library libusb-1.0 (needed by Open3D) is missing: apt-get install libusb-1.0-0"
-    export DEBIAN_FRONTEND=noninteractive
-    { apt-get update -qq && apt-get install -y -qq --no-install-recommends libusb-1.0-0 >/dev/null; } ||
+    apt_log=$(mktemp)
+    if ! { apt-get update -qq && DEBIAN_FRONTEND=noninteractive \
+             apt-get install -y -qq --no-install-recommends --reinstall libusb-1.0-0; } >"$apt_log" 2>&1; then
+      cat "$apt_log" >&2; rm -f "$apt_log"
       die "apt-get could not install libusb-1.0-0 (needed by Open3D); install it and run this again"
+    fi
+    rm -f "$apt_log"
     has_libusb || die "libusb-1.0-0 was installed but libusb-1.0.so.0 is still not found"
   else
     die "Open3D needs the system library libusb-1.0, which is missing: install it (Debian/Ubuntu: sudo apt-get install -y libusb-1.0-0) and run this again"
@@ -111,7 +119,7 @@ rm -f "$stamp" "$pstamp"
 
 log "[2/4] installing $(grep -cE '^[A-Za-z0-9]' "$lock") pinned packages from environment.lock (pip --require-hashes; a few minutes)"
 bash "$root/scripts/check-lock.sh" "$lock" || die "environment.lock fails its checks (see above); regenerate it with scripts/lock.sh"
-if ! vpip install --require-hashes -r "$lock"; then
+if ! vpip install --progress-bar off --require-hashes -r "$lock"; then
   printf 'error: pip could not install environment.lock (see above).\n' >&2
   printf 'hint: torch==2.13.0+cpu is not on PyPI: pip must see the file torch-2.13.0+cpu-cp311-cp311-manylinux_2_28_x86_64.whl\n' >&2
   printf '      through a local folder (PIP_FIND_LINKS) or the PyTorch CPU index (PIP_EXTRA_INDEX_URL=https://download.pytorch.org/whl/cpu).\n' >&2
