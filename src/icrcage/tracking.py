@@ -147,6 +147,9 @@ def client(uri: str):
         c.search_experiments(max_results=1)  # opens the store: creates/migrates the schema
         return c
 
+    if _sqlite_path(uri) is not None:
+        # import the SQL store (about a second) before taking the lock, not while holding it
+        import mlflow.store.tracking.sqlalchemy_store  # noqa: F401
     with _sqlite_lock(uri):
         return _retry(_open)
 
