@@ -90,7 +90,7 @@ def test_disabled_tracking_logs_nothing(store, tmp_path, monkeypatch):
 
 _CHILD = textwrap.dedent(
     """
-    import os, sys
+    import os, sys, time
     from pathlib import Path
     from icrcage.tracking import stage_run
 
@@ -100,7 +100,13 @@ _CHILD = textwrap.dedent(
     out.write_text(f"job {i}\\n")
     section = {"enabled": True, "uri": "sqlite:///results/mlflow.db",
                "artifacts": "results/mlruns", "experiment": os.environ["TEST_EXPERIMENT"]}
+    n = int(sys.argv[2])
     with stage_run("icr", {"job": i, "theta": 10 + i}, section, run_name=f"job{i}") as run:
+        # barrier: all n runs are open before any logs, so the writes below really overlap
+        Path(f"results/out/open{i}").touch()
+        deadline = time.monotonic() + 120
+        while len(list(Path("results/out").glob("open*"))) < n and time.monotonic() < deadline:
+            time.sleep(0.05)
         for step in range(5):
             run.log_metrics({"progress": step / 4, "step_metric": step}, step=step)
         run.log_artifact(out)
@@ -113,7 +119,7 @@ def _spawn(n: int, cwd: Path, env: dict[str, str], experiment: str) -> None:
     env = {**env, "TEST_EXPERIMENT": experiment}
     procs = [
         subprocess.Popen(
-            [sys.executable, "-c", _CHILD, str(i)],
+            [sys.executable, "-c", _CHILD, str(i), str(n)],
             cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )
         for i in range(n)
@@ -138,6 +144,8 @@ def test_four_concurrent_nested_runs(store, shared_dir):
     assert by_id[parent].data.params["icr.thetas"] == "[10]"
     children = [r for r in runs if r.data.tags.get("mlflow.parentRunId") == parent]
     assert sorted(r.info.run_name for r in children) == ["job0", "job1", "job2", "job3"]
+    # the four runs were open at the same time
+    assert max(r.info.start_time for r in children) <= min(r.info.end_time for r in children)
     for r in children:
         assert r.info.status == "FINISHED"
         assert r.data.metrics["progress"] == 1.0
