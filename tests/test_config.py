@@ -117,6 +117,12 @@ def test_config_dir_env(tmp_path, monkeypatch):
         icfg.compose([])
 
 
+def test_stage_section(paper):
+    assert icfg.stage(paper, "icr") is not paper["icr"] and icfg.stage(paper, "icr") == paper["icr"]
+    with pytest.raises(UserError, match="no section 'nope'"):
+        icfg.stage(paper, "nope")
+
+
 def test_variants_and_labels():
     assert icfg.parse_variant("cpu-t2") == ("cpu", 2)
     assert icfg.variant_name("reference", 1) == "reference-t1"

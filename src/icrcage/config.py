@@ -84,13 +84,13 @@ def compose(overrides: Iterable[str] = (), config_dir: str | os.PathLike | None 
 
 
 def stage(cfg: Mapping[str, Any], name: str) -> dict:
-    """The section of one stage (``mesh``, ``icr``, ``report``, ``tracking``) as a plain dict."""
-    if name not in STAGES:
-        raise UserError(f"unknown stage section {name!r} (choose from: {', '.join(STAGES)})")
-    try:
-        return dict(cfg[name])
-    except KeyError:
-        raise UserError(f"config: no section {name!r}") from None
+    """The section of one stage (``mesh``, ``icr``, ``report``, ``tracking``, or any other
+    top-level group of the tree) as a plain dict."""
+    section = cfg.get(name)
+    if not isinstance(section, Mapping):
+        known = [k for k, v in cfg.items() if isinstance(v, Mapping)]
+        raise UserError(f"config: no section {name!r} (sections: {', '.join(known)})")
+    return dict(section)
 
 
 # --------------------------------------------------------------------------------------------
