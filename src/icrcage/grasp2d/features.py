@@ -1,0 +1,365 @@
+"""The eight grasping features of thesis §4.4, for every grasp of an object at once.
+
+A grasp is a pair of contacts ``a = (p_a, n_a)``, ``b = (p_b, n_b)`` (outward unit normals). Every
+feature lies in [0, 1]:
+
+``f_fc``  force closure. ``f^ = min(n_a . u, n_b . (-u))``, ``u = (p_a - p_b) / |p_a - p_b|``, the
+          cosine of the larger angle between a normal and the grasp line. The thesis prints the two
+          cases of its formula swapped; read so that a grasp deep inside both friction cones scores
+          near 1: ``f_fc = (f^ - cos t) / (1 - cos t)`` when ``f^ > cos t`` (and the pair passes
+          :func:`~icrcage.geometry.force_closure.force_closure_mask`, the same strict test), else 0.
+``f_hfc`` ``(f^ + 1) / 2``, the special case t = 180 degrees.
+``f_lm``  linear mobility: ``N_d`` fixed directions ``r_k = (cos 2 pi k / N_d, sin 2 pi k / N_d)``.
+          The object moving along ``r_k`` is blocked by contact i when the ray cast from ``p_i``
+          along ``-r_k`` meets the object; with ``R_i`` the blocked directions,
+          ``f_lm = 0.9 (2 / N_d) max(0, |R_1 u R_2| - N_d / 2) + 0.1 |R_1 n R_2| / N_d``.
+``f_a``   approachability: ``F_ik`` = the ray from ``p_i`` along ``r_k`` misses the object (a finger
+          can come from arbitrarily far in that direction);
+          ``f_a = sum_i sum_k max(0, F_ik r_k . n_i) / N_d``. As printed, its maximum (two flat
+          contacts, N_d = 16) is about 0.63, not 1.
+``f_oc``  ``1 - D_c / D_o``: ``D_c`` the distance from the object's centre (area centroid) to the
+          grasp segment, ``D_o`` the bounding-box diagonal.
+``f_c``   curvature: per contact x, the contacts within ``0.2 D_o`` of it (itself included) give a
+          reference line through their mean position ``p_h`` with normal ``n_h`` = their normalized
+          normal sum; ``f_c(S_x) = sum_i (|n_h . (p_i - p_h) / |p_i - p_h|| + 1 - (n_h . n_i + 1) / 2)
+          / (2 n)`` (a term with ``p_i = p_h`` contributes 0 to the first part); 1 where ``n_h``
+          vanishes. The grasp's value is the mean over its two contacts.
+``f_id``  ICR density: of the ``(2 r + 1)^2`` pairs (121 for r = 5) formed by the contacts within
+          ``r`` places of a and of b along the boundary, the fraction in force closure.
+``f_is``  ICR size: the largest adjacency distance ``h <= r`` at which every pair of the two regions
+          is in force closure, over r (0 when even the grasp itself is not). Computed for all grasps
+          at once by the ICR engine's pair-matrix recurrence on the cycle graph of the contacts
+          (:func:`icr_levels`).
+
+Choices the thesis leaves open (documented in docs/grasp2d.md):
+
+* Ray casts start at ``p + eps n`` (``eps = 1e-7 D_o``), just outside the boundary: a ray running
+  along the contact's own edge (tangent) then passes the edge without touching it, so sliding along
+  an edge is not blocked (the thesis's Figure 13 square: the two directions along the grasped edges
+  are free) while a ray into the object, or one that meets another part of it, is.
+* ``D_o``: ``bbox="oriented"`` (default) takes the diagonal of the minimum-area bounding rectangle,
+  which does not change when the object turns, so that f_oc and f_c meet the thesis's own invariance
+  criterion; ``bbox="axis"`` is the literal axis-aligned box (then they depend on the orientation).
+* Force closure (f_id, f_is, and the f_fc guard) is Appendix A's two-finger test, the ICR engine's:
+  strictly inside both friction cones *or both inverse cones*. The second case (two contacts facing
+  each other across empty space, e.g. the faces of the ring's slit: an expanding grasp) counts in
+  f_id and f_is; f_fc, which follows its own formula, is 0 there.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from icrcage.errors import UserError
+from icrcage.geometry.force_closure import cos2_of, force_closure_mask
+
+from .contacts import Contacts, grasp_pairs
+
+FEATURES = ("f_fc", "f_hfc", "f_lm", "f_a", "f_oc", "f_c", "f_is", "f_id")
+
+#: Ray start offset outside the boundary, as a fraction of D_o.
+RAY_EPSILON = 1e-7
+#: A normal sum shorter than this (times the number of summed normals) counts as vanishing.
+NORMAL_SUM_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class FeatureSettings:
+    """The feature stage's parameters (config section ``features``).
+
+    Attributes
+    ----------
+    theta_deg : float
+      Friction-cone half-angle of f_fc, f_id, f_is (thesis: 20).
+    directions : int
+      N_d, the fixed directions of f_lm and f_a (thesis: 16).
+    curvature_radius : float
+      Neighbourhood radius of f_c as a fraction of D_o (thesis: 0.2).
+    icr_radius : int
+      r, the neighbours on each side of a contact in f_id / f_is (thesis: 5, i.e. 11 x 11 = 121 pairs).
+    bbox : {"oriented", "axis"}
+      Which bounding box gives D_o.
+    threads : int
+      Threads of the ICR engine's kernels.
+    """
+
+    theta_deg: float = 20.0
+    directions: int = 16
+    curvature_radius: float = 0.2
+    icr_radius: int = 5
+    bbox: str = "oriented"
+    threads: int = 1
+
+    def check(self) -> None:
+        """Raise UserError for an impossible value."""
+        if not (isinstance(self.theta_deg, (int, float)) and 0 < self.theta_deg < 90):
+            raise UserError(f"features.theta_deg={self.theta_deg!r}: must lie in (0, 90) degrees")
+        if not isinstance(self.directions, int) or self.directions < 2:
+            raise UserError(f"features.directions={self.directions!r}: must be an integer >= 2")
+        if not (isinstance(self.curvature_radius, (int, float)) and self.curvature_radius > 0):
+            raise UserError(f"features.curvature_radius={self.curvature_radius!r}: must be > 0")
+        if not isinstance(self.icr_radius, int) or self.icr_radius < 1:
+            raise UserError(f"features.icr_radius={self.icr_radius!r}: must be an integer >= 1")
+        if self.bbox not in ("oriented", "axis"):
+            raise UserError(f"features.bbox={self.bbox!r}: choose 'oriented' or 'axis'")
+        if not isinstance(self.threads, int) or self.threads < 1:
+            raise UserError(f"features.threads={self.threads!r}: must be an integer >= 1")
+
+
+# --------------------------------------------------------------------------------------------
+# geometry of the object
+
+
+def bbox_diagonal(polygon, bbox: str = "oriented") -> float:
+    """D_o: the diagonal of the object's bounding box (minimum-area rectangle, or axis-aligned)."""
+    import shapely
+
+    if bbox == "axis":
+        x0, y0, x1, y1 = polygon.bounds
+        return float(math.hypot(x1 - x0, y1 - y0))
+    rect = np.asarray(shapely.oriented_envelope(polygon).exterior.coords)[:4]
+    return float(max(np.hypot(*(rect[2] - rect[0])), np.hypot(*(rect[3] - rect[1]))))
+
+
+def unit_directions(count: int) -> np.ndarray:
+    """(N_d, 2) float64: ``r_k = (cos 2 pi k / N_d, sin 2 pi k / N_d)``."""
+    t = 2.0 * np.pi * np.arange(int(count)) / int(count)
+    return np.stack([np.cos(t), np.sin(t)], axis=1)
+
+
+def free_rays(polygon, points: np.ndarray, normals: np.ndarray, directions: np.ndarray,
+              d_o: float) -> np.ndarray:
+    """Which rays cast from the contacts miss the object.
+
+    Parameters
+    ----------
+    polygon : shapely.Polygon
+    points, normals : (n, 2) float64
+      Contacts and outward unit normals.
+    directions : (k, 2) float64
+      Ray directions.
+    d_o : float
+      Object size (sets the start offset outside the boundary).
+
+    Returns
+    -------
+    free : (n, k) bool
+      True where the ray from ``p + eps n`` along the direction never meets the closed polygon.
+    """
+    import shapely
+
+    minx, miny, maxx, maxy = polygon.bounds
+    # Every point of the object is closer than the box diagonal to any boundary point.
+    length = 2.0 * math.hypot(maxx - minx, maxy - miny) + 1.0
+    start = points + (RAY_EPSILON * d_o) * normals
+    n, k = points.shape[0], directions.shape[0]
+    a = np.broadcast_to(start[:, None, :], (n, k, 2))
+    b = a + length * directions[None, :, :]
+    lines = shapely.linestrings(np.stack([a, b], axis=2).reshape(n * k, 2, 2))
+    shapely.prepare(polygon)
+    hit = shapely.intersects(polygon, lines)
+    return ~hit.reshape(n, k)
+
+
+# --------------------------------------------------------------------------------------------
+# ICR pair levels through the engine
+
+
+def icr_levels(points: np.ndarray, normals: np.ndarray, theta_deg: float, h_max: int,
+               threads: int = 1) -> np.ndarray:
+    """For every pair of contacts, the largest adjacency distance ``h <= h_max`` of an ICR.
+
+    The contacts become the ICR engine's elements on their cycle graph
+    (:func:`icrcage.icr.from_contacts`); S^0 comes from the engine's kernel, and each level from the
+    engine's own recurrence ``P_{h+1} = E (E P_h)^T`` (E: erosion of the rows by the closed 1-ring),
+    the steps of :func:`icrcage.icr.engine._run_cpu`. ``P_h[i, j]`` is exactly "every pair of
+    ``B_h(i) x B_h(j)`` is in force closure", so the result is the brute-force definition of f_is.
+
+    Parameters
+    ----------
+    points, normals : (n, 2) float64
+      Contacts in boundary order and their outward normals.
+    theta_deg : float
+    h_max : int
+    threads : int
+
+    Returns
+    -------
+    levels : (n, n) int8
+      Symmetric; -1 where even ``(i, j)`` itself is not in force closure (and on the diagonal).
+    """
+    from icrcage.icr import _kernels as k
+    from icrcage.icr import from_contacts
+
+    el = from_contacts(points, normals)
+    cos2 = cos2_of(theta_deg)
+    threads = int(threads)
+    k.set_threads(threads)
+    n = el.n
+    pairs = k.s0_reference(el.points, el.normals, el.degenerate, cos2)
+    lo, hi = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    k.row_ranges(pairs, lo, hi, threads)
+    scratch = np.zeros_like(pairs)
+    s_lo, s_hi = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    levels = np.full((n, n), -1, dtype=np.int8)
+    for h in range(int(h_max) + 1):
+        bits = _unpack_rows(pairs, n)
+        if not bits.any():
+            break
+        levels[bits] = h
+        if h == h_max:
+            break
+        k.erode_rows(pairs, lo, hi, el.indptr, el.indices, scratch, s_lo, s_hi, threads)
+        k.transpose_bits(scratch, s_lo, s_hi, pairs, lo, hi, threads)
+        k.erode_rows(pairs, lo, hi, el.indptr, el.indices, scratch, s_lo, s_hi, threads)
+        pairs, scratch = scratch, pairs
+        lo, hi, s_lo, s_hi = s_lo, s_hi, lo, hi
+    return levels
+
+
+def _unpack_rows(matrix: np.ndarray, n: int) -> np.ndarray:
+    """(n, w) uint64 bit rows (bit j & 63 of word j >> 6) -> (n, n) bool."""
+    as_bytes = np.ascontiguousarray(matrix.astype("<u8", copy=False)).view(np.uint8)
+    return np.unpackbits(as_bytes, axis=1, bitorder="little")[:, :n].astype(bool)
+
+
+def window_counts(mask: np.ndarray, r: int) -> np.ndarray:
+    """Circular box sums: ``out[i, j] = sum of mask[i + u, j + v]`` for ``|u|, |v| <= r`` (mod n).
+
+    Parameters
+    ----------
+    mask : (n, n) bool
+    r : int
+
+    Returns
+    -------
+    counts : (n, n) int64
+    """
+    padded = np.pad(mask.astype(np.int64), r, mode="wrap")
+    c = np.zeros((padded.shape[0] + 1, padded.shape[1] + 1), dtype=np.int64)
+    c[1:, 1:] = padded.cumsum(axis=0).cumsum(axis=1)
+    w = 2 * r + 1
+    n = mask.shape[0]
+    return c[w:w + n, w:w + n] - c[:n, w:w + n] - c[w:w + n, :n] + c[:n, :n]
+
+
+# --------------------------------------------------------------------------------------------
+# the features
+
+
+def curvature_scores(points: np.ndarray, normals: np.ndarray, radius: float) -> np.ndarray:
+    """Per-contact curviness ``f_c(S_x)`` with neighbourhoods of ``radius`` (itself included).
+
+    Returns
+    -------
+    scores : (n,) float64 in [0, 1]
+    """
+    diff = points[:, None, :] - points[None, :, :]
+    near = np.hypot(diff[..., 0], diff[..., 1]) <= radius          # (x, i)
+    count = near.sum(axis=1).astype(np.float64)
+    p_h = (near[..., None] * points[None, :, :]).sum(axis=1) / count[:, None]
+    n_sum = (near[..., None] * normals[None, :, :]).sum(axis=1)
+    n_len = np.hypot(n_sum[:, 0], n_sum[:, 1])
+    vanish = n_len <= NORMAL_SUM_TOLERANCE * count
+    n_h = n_sum / np.where(vanish, 1.0, n_len)[:, None]
+    rel = points[None, :, :] - p_h[:, None, :]                       # p_i - p_h
+    rel_len = np.hypot(rel[..., 0], rel[..., 1])
+    dot_rel = (rel * n_h[:, None, :]).sum(axis=2)
+    # A neighbour at the reference origin itself has no direction: its first term is 0.
+    term1 = np.where(rel_len > 0, np.abs(dot_rel) / np.where(rel_len > 0, rel_len, 1.0), 0.0)
+    term2 = 1.0 - ((normals[None, :, :] * n_h[:, None, :]).sum(axis=2) + 1.0) / 2.0
+    score = np.where(near, term1 + term2, 0.0).sum(axis=1) / (2.0 * count)
+    return np.where(vanish, 1.0, np.clip(score, 0.0, 1.0))
+
+
+def compute_features(polygon, contacts: Contacts, settings: FeatureSettings | None = None,
+                     pairs: tuple[np.ndarray, np.ndarray] | None = None) -> dict:
+    """The eight features of every grasp of one object.
+
+    Parameters
+    ----------
+    polygon : shapely.Polygon
+      The object (counter-clockwise, valid).
+    contacts : Contacts
+      Its contact points (:func:`~.contacts.contact_points`).
+    settings : FeatureSettings
+    pairs : (i, j), optional
+      (m,) int64 grasps; default every ``i < j`` (:func:`~.contacts.grasp_pairs`).
+
+    Returns
+    -------
+    table : dict
+      ``i``, ``j`` (m,) int64 and the eight features ``f_*`` (m,) float64.
+    """
+    import shapely
+
+    s = settings or FeatureSettings()
+    s.check()
+    n = contacts.n
+    if n < 2 * s.icr_radius + 1:
+        raise UserError(f"{n} contact points are too few for features.icr_radius={s.icr_radius} "
+                        f"(need at least {2 * s.icr_radius + 1})")
+    i, j = grasp_pairs(n) if pairs is None else (np.asarray(pairs[0]), np.asarray(pairs[1]))
+    P, N = contacts.points, contacts.normals
+    d_o = bbox_diagonal(polygon, s.bbox)
+
+    # f_fc, f_hfc on the (n, n) matrices, then gathered: no loop over grasps.
+    diff = P[:, None, :] - P[None, :, :]                         # p_a - p_b
+    dist = np.hypot(diff[..., 0], diff[..., 1])
+    safe = np.where(dist > 0, dist, 1.0)
+    cos_a = (N[:, None, :] * diff).sum(axis=2) / safe            # n_a . (p_a - p_b) / |.|
+    fhat_m = np.minimum(cos_a, cos_a.T)
+    fhat_m = np.where(dist > 0, fhat_m, -1.0)
+    fc_m = force_closure_mask(P[:, None, :], N[:, None, :], P[None, :, :], N[None, :, :],
+                              s.theta_deg)
+    cos_t = math.cos(math.radians(s.theta_deg))
+    fhat = fhat_m[i, j]
+    f_fc = np.where((fhat > cos_t) & fc_m[i, j], (fhat - cos_t) / (1.0 - cos_t), 0.0)
+    f_hfc = (fhat + 1.0) / 2.0
+
+    # f_lm, f_a from one set of ray casts per contact (n x 2 N_d rays, not per grasp).
+    R = unit_directions(s.directions)
+    free_pos = free_rays(polygon, P, N, R, d_o)                 # along r_k: approach from r_k
+    free_neg = free_rays(polygon, P, N, -R, d_o)                # along -r_k
+    blocked = ~free_neg                                         # object moving along r_k is blocked
+    union = (blocked[i] | blocked[j]).sum(axis=1)
+    inter = (blocked[i] & blocked[j]).sum(axis=1)
+    nd = float(s.directions)
+    f_lm = 0.9 * (2.0 / nd) * np.maximum(0.0, union - nd / 2.0) + 0.1 * inter / nd
+    approach = np.maximum(0.0, free_pos * (N @ R.T)).sum(axis=1)  # (n,)
+    f_a = (approach[i] + approach[j]) / nd
+
+    # f_oc: shapely distances from the centre to every grasp segment at once.
+    centre = polygon.centroid
+    segments = shapely.linestrings(np.stack([P[i], P[j]], axis=1))
+    d_c = shapely.distance(centre, segments)
+    f_oc = np.clip(1.0 - d_c / d_o, 0.0, 1.0)
+
+    fc_point = curvature_scores(P, N, s.curvature_radius * d_o)
+    f_c = (fc_point[i] + fc_point[j]) / 2.0
+
+    r = s.icr_radius
+    f_id = window_counts(fc_m, r)[i, j] / float((2 * r + 1) ** 2)
+    levels = icr_levels(P, N, s.theta_deg, r, threads=s.threads)
+    f_is = np.maximum(levels[i, j], 0).astype(np.float64) / r
+
+    return {"i": i, "j": j, "f_fc": f_fc, "f_hfc": f_hfc, "f_lm": f_lm, "f_a": f_a,
+            "f_oc": f_oc, "f_c": f_c, "f_is": f_is, "f_id": f_id}
+
+
+def linear_mobility_sets(polygon, contacts: Contacts, settings: FeatureSettings,
+                         a: int, b: int) -> np.ndarray:
+    """Per direction, how many of the grasp's two contacts block the object (Figure 13).
+
+    Returns
+    -------
+    blocked_by : (N_d,) int64 in {0, 1, 2}
+    """
+    R = unit_directions(settings.directions)
+    d_o = bbox_diagonal(polygon, settings.bbox)
+    idx = np.array([a, b])
+    blocked = ~free_rays(polygon, contacts.points[idx], contacts.normals[idx], -R, d_o)
+    return blocked.sum(axis=0).astype(np.int64)
