@@ -1,0 +1,399 @@
+"""The feature-table stage: objects -> contacts -> the eight features and the labels, per grasp.
+
+``build_table(section)`` returns the table (one row per object and grasp ``i < j``) and what the
+figures and the JSON files need; ``run_stage(section, tracking)`` writes
+
+* ``<out_dir>/features.parquet``: columns ``object``, ``kind``, ``i``, ``j``, ``pa_x`` ... ``nb_y``,
+  ``f_fc`` ... ``f_id`` and one ``label_<dataset>`` per label source (NaN where unlabelled);
+* ``<out_dir>/datasets.csv`` and ``datasets.md``: the size of every label dataset, D_S beside the
+  thesis's (with the reasons for the difference);
+* ``<objects_dir>/<object>.json``: polygon, contact points, normals, edges;
+* the figures (:mod:`.figures`) under ``<figures_dir>``,
+
+all atomically, and logs the parameters, dataset sizes and figures to MLflow
+(:func:`icrcage.tracking.stage_run`). ``object_names`` and ``output_files`` list the outputs
+without computing anything, for the Snakefile.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+
+from icrcage.errors import UserError
+
+from .contacts import Contacts, contact_points, grasp_pairs
+from .features import FEATURES, FeatureSettings, compute_features
+from .labels import SYNTHETIC, THESIS_DS, ds_report, label_column, read_label_files, synthetic_labels
+from .objects import KNOWN_OBJECTS, Object2D, load_known
+
+log = logging.getLogger("icrcage.grasp2d")
+
+POSITION_COLUMNS = ("pa_x", "pa_y", "na_x", "na_y", "pb_x", "pb_y", "nb_x", "nb_y")
+
+#: The section's defaults (config/features/default.yaml mirrors them).
+DEFAULTS: dict = {
+    "known": list(KNOWN_OBJECTS),
+    "silhouettes": {
+        "skimage": ["horse"],
+        "folders": [{"path": "../shared/data/mpeg7", "first": 10, "required": False}],
+        "threshold": 0.5,
+        "size": 40.0,
+        "smoothing": {"enabled": True, "resample_px": 1.0, "sigma_px": 2.0, "simplify_px": 0.25},
+    },
+    "contacts": {"n": 100, "offset": 0.5},
+    "theta_deg": 20.0,
+    "directions": 16,
+    "curvature_radius": 0.2,
+    "icr_radius": 5,
+    "bbox": "oriented",
+    "threads": 1,
+    "labels": {"synthetic": True, "files": []},
+    "out_dir": "results/features",
+    "objects_dir": "results/objects2d",
+    "figures_dir": "results/figures",
+    "figures": {
+        "enabled": True,
+        "dpi": 100,
+        "contacts_objects": None,
+        "mobility": [
+            {"object": "square", "i": 12, "j": 62, "rotate_deg": 0.0},
+            {"object": "square", "i": 12, "j": 62, "rotate_deg": 10.0},
+            {"object": "hConcaveSmall", "i": 36, "j": 86, "rotate_deg": 0.0},
+        ],
+        "ds_grasps_per_object": 300,
+        "smoothing_objects": 4,
+        "seed": 0,
+    },
+}
+
+
+def merged(section: dict | None) -> dict:
+    """``section`` over :data:`DEFAULTS` (nested mappings merged key by key)."""
+    def merge(base, over):
+        out = dict(base)
+        for k, v in (over or {}).items():
+            out[k] = merge(base[k], v) if isinstance(base.get(k), dict) and isinstance(v, dict) else v
+        return out
+
+    return merge(DEFAULTS, section or {})
+
+
+def settings_of(section: dict) -> FeatureSettings:
+    """The feature parameters of a (merged) section, checked."""
+    s = FeatureSettings(
+        theta_deg=section["theta_deg"], directions=section["directions"],
+        curvature_radius=section["curvature_radius"], icr_radius=section["icr_radius"],
+        bbox=section["bbox"], threads=section["threads"],
+    )
+    s.check()
+    return s
+
+
+def _contact_settings(section: dict) -> tuple[int, float]:
+    c = section["contacts"]
+    n, offset = c["n"], c["offset"]
+    if not isinstance(n, int) or isinstance(n, bool) or n < 3:
+        raise UserError(f"features.contacts.n={n!r}: must be an integer >= 3")
+    if not isinstance(offset, (int, float)) or not 0 <= offset < 1:
+        raise UserError(f"features.contacts.offset={offset!r}: must lie in [0, 1)")
+    return n, float(offset)
+
+
+# --------------------------------------------------------------------------------------------
+# objects
+
+
+def object_names(section: dict | None) -> list[str]:
+    """Every object of the table, known then unknown, without reading any image (cheap)."""
+    from .silhouettes import silhouette_sources
+
+    section = merged(section)
+    names = [str(n) for n in section["known"] or []]
+    names += [name for name, _, _ in silhouette_sources(section["silhouettes"])]
+    _check_unique(names)
+    return names
+
+
+def _check_unique(names: list[str]) -> None:
+    seen = set()
+    for name in names:
+        if name in seen:
+            raise UserError(f"{name}: two objects have this name (rename a silhouette file)")
+        seen.add(name)
+
+
+def load_objects(section: dict) -> list[Object2D]:
+    """The known polygons and the unknown silhouettes of a (merged) section, in table order."""
+    from .silhouettes import load_silhouettes
+
+    known = load_known(section["known"] or [])
+    unknown = load_silhouettes(section["silhouettes"])
+    objects = known + unknown
+    _check_unique([o.name for o in objects])
+    if not objects:
+        raise UserError("features: no objects (features.known and features.silhouettes are empty)")
+    return objects
+
+
+# --------------------------------------------------------------------------------------------
+# the table
+
+
+def build_table(section: dict | None = None, objects: list[Object2D] | None = None,
+                progress: bool = True):
+    """Compute the feature table.
+
+    Parameters
+    ----------
+    section : dict
+      The ``features`` config section (merged over :data:`DEFAULTS`).
+    objects : list of Object2D, optional
+      Use these objects instead of loading them from the section.
+    progress : bool
+      Log one line per object.
+
+    Returns
+    -------
+    table : pandas.DataFrame
+    info : dict
+      ``objects`` (list of Object2D), ``contacts`` (name -> Contacts), ``ds`` (the D_S report),
+      ``datasets`` (name -> size), ``timing_s``.
+    """
+    import pandas as pd
+
+    section = merged(section)
+    settings = settings_of(section)
+    n, offset = _contact_settings(section)
+    t0 = time.perf_counter()
+    if objects is None:
+        objects = load_objects(section)
+    t_load = time.perf_counter() - t0
+    i, j = grasp_pairs(n)
+    m = len(i)
+    contacts: dict[str, Contacts] = {}
+    parts = []
+    ds_counts = {}
+    use_ds = bool(section["labels"].get("synthetic", True))
+    ds_col = []
+    for k, obj in enumerate(objects, 1):
+        t1 = time.perf_counter()
+        c = contact_points(obj.vertices, n, offset, name=obj.name)
+        contacts[obj.name] = c
+        feats = compute_features(obj.polygon, c, settings, pairs=(i, j))
+        part = {
+            "object": np.full(m, obj.name, dtype=object),
+            "kind": np.full(m, obj.kind, dtype=object),
+            "i": i.astype(np.int32), "j": j.astype(np.int32),
+            "pa_x": c.points[i, 0], "pa_y": c.points[i, 1],
+            "na_x": c.normals[i, 0], "na_y": c.normals[i, 1],
+            "pb_x": c.points[j, 0], "pb_y": c.points[j, 1],
+            "nb_x": c.normals[j, 0], "nb_y": c.normals[j, 1],
+        }
+        part.update({f: feats[f] for f in FEATURES})
+        parts.append(part)
+        if use_ds:
+            ds = synthetic_labels(obj, c, i, j)
+            ds_col.append(ds)
+            if obj.kind == "known":
+                ds_counts[obj.name] = {"zero": int((ds == 0).sum()), "nonzero": int((ds > 0).sum())}
+        if progress:
+            log.info("features: %s (%d/%d, %s): %d grasps in %.2f s", obj.name, k, len(objects),
+                     obj.kind, m, time.perf_counter() - t1)
+    columns = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+    rows = len(columns["i"])
+    datasets: dict[str, int] = {}
+    if use_ds:
+        columns[f"label_{SYNTHETIC}"] = np.concatenate(ds_col)
+        datasets[SYNTHETIC] = int(np.isfinite(columns[f"label_{SYNTHETIC}"]).sum())
+    blocks = {obj.name: (k * m, n) for k, obj in enumerate(objects)}
+    files = read_label_files(section["labels"].get("files") or [],
+                             {obj.name: n for obj in objects})
+    for name, labels in files.items():
+        columns[f"label_{name}"] = label_column(labels, blocks, rows)
+        datasets[name] = len(labels)
+    table = pd.DataFrame(columns)
+    for col in ("object", "kind"):
+        table[col] = table[col].astype(str)
+    info = {
+        "objects": objects, "contacts": contacts,
+        "ds": ds_report(ds_counts) if use_ds else None,
+        "datasets": datasets,
+        "timing_s": {"load": t_load, "total": time.perf_counter() - t0},
+        "settings": settings,
+    }
+    return table, info
+
+
+# --------------------------------------------------------------------------------------------
+# outputs
+
+
+def object_json(obj: Object2D, c: Contacts) -> dict:
+    """The ``<object>.json`` layout: the polygon and its contact points."""
+    poly = obj.polygon
+    out = {
+        "name": obj.name, "kind": obj.kind, "source": obj.source, "description": obj.description,
+        "vertices": obj.vertices.tolist(),
+        "area": float(poly.area), "perimeter": float(poly.length),
+        "centroid": [float(poly.centroid.x), float(poly.centroid.y)],
+        "contacts": {
+            "n": c.n, "points": c.points.tolist(), "normals": c.normals.tolist(),
+            "edges": c.edges.tolist(), "arc": c.arc.tolist(), "vertex": c.vertex.tolist(),
+        },
+    }
+    if obj.synthetic:
+        out["synthetic"] = obj.synthetic
+    extra = {k: v for k, v in obj.extra.items() if k != "raw_vertices"}
+    if extra:
+        out["silhouette"] = extra
+    return out
+
+
+def datasets_rows(info: dict) -> list[dict]:
+    """Rows of ``datasets.csv``: every label dataset's size, D_S beside the thesis's."""
+    rows = []
+    ds = info["ds"]
+    if ds is not None:
+        ours, thesis = ds["ours"], ds["thesis"]
+        rows.append({"dataset": SYNTHETIC, "grasps": ours["total"], "nonzero": ours["nonzero"],
+                     "zero": ours["zero"], "nonzero_objects": ours["nonzero_objects"],
+                     "thesis_grasps": thesis["total"], "thesis_nonzero": thesis["nonzero"],
+                     "thesis_zero": thesis["zero"]})
+    for name, size in info["datasets"].items():
+        if name != SYNTHETIC:
+            rows.append({"dataset": name, "grasps": size, "nonzero": "", "zero": "",
+                         "nonzero_objects": "", "thesis_grasps": "", "thesis_nonzero": "",
+                         "thesis_zero": ""})
+    return rows
+
+
+def datasets_markdown(info: dict) -> str:
+    """``datasets.md``: the dataset sizes and, for D_S, per-object counts and the explanation."""
+    lines = ["# Label datasets of the feature table", ""]
+    lines += ["| dataset | grasps | non-zero | zero | thesis grasps | thesis non-zero | thesis zero |",
+              "|---|---:|---:|---:|---:|---:|---:|"]
+    for r in datasets_rows(info):
+        lines.append("| " + " | ".join(str(r[k]) for k in (
+            "dataset", "grasps", "nonzero", "zero", "thesis_grasps", "thesis_nonzero",
+            "thesis_zero")) + " |")
+    ds = info["ds"]
+    if ds is not None:
+        lines += ["", "## D_S per object", "", "| object | zero | non-zero |", "|---|---:|---:|"]
+        for name, v in ds["per_object"].items():
+            lines.append(f"| {name} | {v['zero']} | {v['nonzero']} |")
+        lines += ["", "## Why D_S differs from the thesis", ""]
+        lines += [f"- {text}" for text in ds["explanation"]]
+    return "\n".join(lines) + "\n"
+
+
+def _csv_text(rows: list[dict]) -> str:
+    import csv
+
+    buf = io.StringIO()
+    if rows:
+        writer = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+    return buf.getvalue()
+
+
+def parquet_bytes(table) -> bytes:
+    """The table as Parquet (pyarrow), in memory, for an atomic write."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    buf = io.BytesIO()
+    pq.write_table(pa.Table.from_pandas(table, preserve_index=False), buf)
+    return buf.getvalue()
+
+
+def figure_files(section: dict | None, names: list[str] | None = None) -> list[str]:
+    """The figure files the stage writes (names only; cheap)."""
+    from .figures import figure_names
+
+    section = merged(section)
+    if not section["figures"].get("enabled", True):
+        return []
+    names = object_names(section) if names is None else names
+    folder = Path(section["figures_dir"])
+    return [str(folder / f) for f in figure_names(section, names)]
+
+
+def output_files(section: dict | None) -> dict[str, list[str]]:
+    """Every file the stage writes, by role: ``table``, ``datasets``, ``objects``, ``figures``."""
+    section = merged(section)
+    names = object_names(section)
+    out = Path(section["out_dir"])
+    return {
+        "table": [str(out / "features.parquet")],
+        "datasets": [str(out / "datasets.csv"), str(out / "datasets.md")],
+        "objects": [str(Path(section["objects_dir"]) / f"{n}.json") for n in names],
+        "figures": figure_files(section, names),
+    }
+
+
+def run_stage(section: dict | None = None, tracking: dict | None = None,
+              params: dict | None = None) -> dict:
+    """Compute the table and write every output; returns a summary dict.
+
+    Parameters
+    ----------
+    section : dict
+      The ``features`` section.
+    tracking : dict
+      The ``tracking`` section (MLflow), default config/tracking/default.yaml.
+    params : dict
+      What to log as the run's parameters (default: the merged section).
+    """
+    from icrcage.mesh.io import atomic_write
+    from icrcage.tracking import stage_run
+
+    section = merged(section)
+    with stage_run("features", params=params or section, tracking=tracking) as run:
+        table, info = build_table(section)
+        out = Path(section["out_dir"])
+        atomic_write(out / "features.parquet", parquet_bytes(table))
+        atomic_write(out / "datasets.csv", _csv_text(datasets_rows(info)))
+        atomic_write(out / "datasets.md", datasets_markdown(info))
+        objects_dir = Path(section["objects_dir"])
+        for obj in info["objects"]:
+            text = json.dumps(object_json(obj, info["contacts"][obj.name]), indent=1)
+            atomic_write(objects_dir / f"{obj.name}.json", text + "\n")
+        figures = []
+        if section["figures"].get("enabled", True):
+            from .figures import draw_all
+
+            t = time.perf_counter()
+            figures = draw_all(table, info, section)
+            info["timing_s"]["figures"] = time.perf_counter() - t
+        metrics = {
+            "objects_known": sum(o.kind == "known" for o in info["objects"]),
+            "objects_unknown": sum(o.kind == "unknown" for o in info["objects"]),
+            "grasps": len(table),
+            "datasets": info["datasets"],
+            "timing_s": info["timing_s"],
+        }
+        ds = info["ds"]
+        if ds is not None:
+            metrics["D_S"] = ds["ours"]
+            metrics["D_S_thesis"] = ds["thesis"]
+            log.info("features: D_S has %d grasps (%d non-zero on %d objects + %d zero); the "
+                     "thesis: %d (%d non-zero on %d objects + %d zero); see %s",
+                     ds["ours"]["total"], ds["ours"]["nonzero"], ds["ours"]["nonzero_objects"],
+                     ds["ours"]["zero"], THESIS_DS["total"], THESIS_DS["nonzero"],
+                     THESIS_DS["nonzero_objects"], THESIS_DS["zero"], out / "datasets.md")
+        run.log_metrics(metrics)
+        for path in [out / "datasets.csv", out / "datasets.md"]:
+            run.log_artifact(path, "features")
+        for path in figures:
+            run.log_artifact(path, "figures")
+        log.info("features: %d objects, %d grasps -> %s in %.1f s", len(info["objects"]),
+                 len(table), out / "features.parquet", info["timing_s"]["total"])
+    return {"rows": len(table), "objects": [o.name for o in info["objects"]],
+            "datasets": info["datasets"], "ds": ds, "figures": [str(p) for p in figures]}
