@@ -25,3 +25,4 @@ rule all:
 include: "workflow/rules/mesh.smk"
 include: "workflow/rules/icr.smk"
 include: "workflow/rules/report.smk"
+include: "workflow/rules/features.smk"

@@ -7,6 +7,7 @@ defaults:
   - mesh: default
   - icr: default
   - report: default
+  - features: default
   - tracking: default
   - experiment: paper
   - _self_

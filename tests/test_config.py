@@ -85,6 +85,15 @@ def test_to_overrides_round_trip(quick):
     assert icfg.compose(icfg.to_overrides("report.extra", odd))["report"]["extra"] == odd
 
 
+@pytest.mark.parametrize("experiment", ["paper", "quick"])
+def test_every_section_round_trips_through_overrides(experiment):
+    cfg = icfg.compose([f"experiment={experiment}"])
+    for name, section in cfg.items():
+        if isinstance(section, dict):
+            again = icfg.compose([f"experiment={experiment}", *icfg.to_overrides(name, section)])
+            assert again[name] == section, name
+
+
 @pytest.mark.parametrize(
     ("overrides", "expected"),
     [

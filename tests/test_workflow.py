@@ -89,11 +89,13 @@ def test_default_profile_is_found():
 def test_paper_dag():
     counts = dry_run("")
     # 13 objects; 3 thetas x 3 variants (cpu-t2 is both the main and a timed variant)
-    assert counts == {"mesh": 13, "icr": 13 * 3 * 3, "tables": 1, "figures": 13, "all": 1}
+    assert counts == {"mesh": 13, "icr": 13 * 3 * 3, "tables": 1, "figures": 13, "features": 1,
+                      "all": 1}
 
 
 def test_quick_dag_and_sweeps():
-    assert dry_run("experiment=quick") == {"mesh": 3, "icr": 18, "tables": 1, "figures": 3, "all": 1}
+    assert dry_run("experiment=quick") == {"mesh": 3, "icr": 18, "tables": 1, "figures": 3,
+                                           "features": 1, "all": 1}
     # a sweep over thetas: one folder per value
     assert dry_run("experiment=quick icr.thetas=[10,15,20,25]")["icr"] == 3 * 4 * 3
     # another main variant adds one per object and theta
@@ -183,6 +185,10 @@ def test_quick_tables_and_figures(quick_run):
         for theta in (10, 20):
             for variant in ("cpu-t2", "cpu-t1", "reference-t1"):
                 assert (results / "icr" / obj / f"theta{theta}" / variant / "summary.json").is_file()
+    # chapter 4: the 2D feature table and its figures
+    assert (results / "features" / "features.parquet").stat().st_size > 0
+    assert (results / "features" / "datasets.md").is_file()
+    assert list((results / "figures").glob("fig10_*.png"))
 
 
 @pytest.mark.workflow
@@ -207,7 +213,7 @@ def test_quick_mlflow_runs(quick_run):
     for r in children:
         stages[r.data.tags.get("icrcage.stage")] = stages.get(r.data.tags.get("icrcage.stage"), 0) + 1
         assert c.list_artifacts(r.info.run_id), f"{r.info.run_name}: no artifacts"
-    assert stages == {"mesh": 3, "icr": 18, "tables": 1, "figures": 3}, stages
+    assert stages == {"mesh": 3, "icr": 18, "tables": 1, "figures": 3, "features": 1}, stages
     assert len(runs) == 1 + len(children), "a stage run is not nested under the parent"
 
 
@@ -229,3 +235,5 @@ def test_quick_rerun_triggers(quick_run):
     # one more theta: only the new ICR folders, then the tables
     assert dry_run("experiment=quick icr.thetas=[10,20,15]", cwd=work) == {
         "icr": 9, "tables": 1, "all": 1}
+    # the 2D feature stage only
+    assert dry_run("experiment=quick features.theta_deg=15", cwd=work) == {"features": 1, "all": 1}

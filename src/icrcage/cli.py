@@ -37,6 +37,11 @@ STAGES: dict[str, tuple[str, tuple[str, ...], str]] = {
         ("figures",),
         "draw figures 8 and 9 of one object: --object NAME --mesh PLY --icr DIR --out DIR",
     ),
+    "features": (
+        "icrcage.grasp2d.cli",
+        (),
+        "the 2D grasp feature table of chapter 4 (parquet, object JSON, figures)  [key=value ...]",
+    ),
 }
 
 LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"

@@ -9,6 +9,7 @@ from snakemake.utils import min_version
 from icrcage import config as icfg
 from icrcage import tracking
 from icrcage.errors import UserError
+from icrcage.grasp2d.stage import output_files as feature_outputs
 from icrcage.mesh.sources import object_names
 
 min_version("9.0")
@@ -22,6 +23,7 @@ MESH = icfg.stage(CFG, "mesh")
 ICR = icfg.stage(CFG, "icr")
 REPORT = icfg.stage(CFG, "report")
 TRACKING = icfg.stage(CFG, "tracking")
+FEATURES = icfg.stage(CFG, "features")
 
 # Stage CLIs that compose the tree themselves read this same folder.
 os.environ.update({icfg.ENV_CONFIG_DIR: str(CONFIG_DIR)})
@@ -43,6 +45,7 @@ if _unknown:
     raise UserError(
         f"report.figures.objects: {', '.join(_unknown)} not among the ICR objects ({', '.join(ICR_OBJECTS)})"
     )
+FEATURE_FILES = feature_outputs(FEATURES)  # role -> files of the 2D feature stage (chapter 4)
 
 
 wildcard_constraints:
@@ -65,10 +68,13 @@ def icr_summaries():
 
 
 def final_outputs():
-    """The targets of the default rule: the regenerated tables and figures."""
+    """The targets of the default rule: the regenerated tables and figures (chapters 3 and 4)."""
     return [
         *expand("results/tables/table{n}.{ext}", n=[1, 2], ext=["csv", "md"]),
         *expand("results/figures/fig{n}_{object}.png", n=[8, 9], object=FIGURE_OBJECTS),
+        *FEATURE_FILES["table"],
+        *FEATURE_FILES["datasets"],
+        *FEATURE_FILES["figures"],
     ]
 
 
@@ -126,6 +132,11 @@ def figures_overrides():
     return icfg.to_overrides("report.figures", figures) + [
         f"++icr.figure_theta={ICR['figure_theta']}"
     ]
+
+
+def features_overrides():
+    """The whole features section: the stage is one job."""
+    return icfg.to_overrides("features", FEATURES)
 
 
 # ---- MLflow: one parent run per invocation, stage runs nested under it ----------------------
