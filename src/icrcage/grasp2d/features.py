@@ -64,6 +64,10 @@ FEATURES = ("f_fc", "f_hfc", "f_lm", "f_a", "f_oc", "f_c", "f_is", "f_id")
 RAY_EPSILON = 1e-7
 #: A normal sum shorter than this (times the number of summed normals) counts as vanishing.
 NORMAL_SUM_TOLERANCE = 1e-9
+#: A neighbour closer than this (times the radius) to the reference origin has no direction.
+ORIGIN_TOLERANCE = 1e-9
+#: Relative margin of the f_c neighbourhood radius.
+RADIUS_MARGIN = 1e-9
 
 
 @dataclass(frozen=True)
@@ -258,7 +262,9 @@ def curvature_scores(points: np.ndarray, normals: np.ndarray, radius: float) -> 
     scores : (n,) float64 in [0, 1]
     """
     diff = points[:, None, :] - points[None, :, :]
-    near = np.hypot(diff[..., 0], diff[..., 1]) <= radius          # (x, i)
+    # Designed shapes put contacts at exactly 0.2 D_o from each other (the driller does):
+    # a relative margin keeps rounding from deciding whether they are neighbours.
+    near = np.hypot(diff[..., 0], diff[..., 1]) <= radius * (1.0 + RADIUS_MARGIN)  # (x, i)
     count = near.sum(axis=1).astype(np.float64)
     p_h = (near[..., None] * points[None, :, :]).sum(axis=1) / count[:, None]
     n_sum = (near[..., None] * normals[None, :, :]).sum(axis=1)
@@ -268,8 +274,11 @@ def curvature_scores(points: np.ndarray, normals: np.ndarray, radius: float) -> 
     rel = points[None, :, :] - p_h[:, None, :]                       # p_i - p_h
     rel_len = np.hypot(rel[..., 0], rel[..., 1])
     dot_rel = (rel * n_h[:, None, :]).sum(axis=2)
-    # A neighbour at the reference origin itself has no direction: its first term is 0.
-    term1 = np.where(rel_len > 0, np.abs(dot_rel) / np.where(rel_len > 0, rel_len, 1.0), 0.0)
+    # A neighbour at the reference origin itself has no direction: its first term is 0. "At"
+    # has a tolerance: the middle contact of a symmetric neighbourhood sits 1e-15 off p_h after
+    # rounding, and the direction of that rounding error is arbitrary.
+    away = rel_len > ORIGIN_TOLERANCE * radius
+    term1 = np.where(away, np.abs(dot_rel) / np.where(away, rel_len, 1.0), 0.0)
     term2 = 1.0 - ((normals[None, :, :] * n_h[:, None, :]).sum(axis=2) + 1.0) / 2.0
     score = np.where(near, term1 + term2, 0.0).sum(axis=1) / (2.0 * count)
     return np.where(vanish, 1.0, np.clip(score, 0.0, 1.0))
@@ -346,8 +355,10 @@ def compute_features(polygon, contacts: Contacts, settings: FeatureSettings | No
     levels = icr_levels(P, N, s.theta_deg, r, threads=s.threads)
     f_is = np.maximum(levels[i, j], 0).astype(np.float64) / r
 
-    return {"i": i, "j": j, "f_fc": f_fc, "f_hfc": f_hfc, "f_lm": f_lm, "f_a": f_a,
-            "f_oc": f_oc, "f_c": f_c, "f_is": f_is, "f_id": f_id}
+    out = {"f_fc": f_fc, "f_hfc": f_hfc, "f_lm": f_lm, "f_a": f_a, "f_oc": f_oc, "f_c": f_c,
+           "f_is": f_is, "f_id": f_id}
+    # Rounding can put a perfect grasp at 1 + 1e-16: every feature is clipped to [0, 1].
+    return {"i": i, "j": j, **{k: np.clip(v, 0.0, 1.0) for k, v in out.items()}}
 
 
 def linear_mobility_sets(polygon, contacts: Contacts, settings: FeatureSettings,

@@ -116,11 +116,15 @@ def check_polygon(name: str, vertices: Any) -> np.ndarray:
     distinct = len(np.unique(v, axis=0)) if len(v) else 0
     if distinct < 3:
         raise UserError(f"{name}: a polygon needs at least 3 distinct vertices, got {distinct}")
+    # Collinear: every vertex on the line from vertex 0 to the vertex farthest from it.
+    rel = v - v[0]
+    far = rel[np.argmax(np.hypot(rel[:, 0], rel[:, 1]))]
+    cross = rel[:, 0] * far[1] - rel[:, 1] * far[0]
+    if np.all(np.abs(cross) <= 1e-12 * float(far @ far)):
+        raise UserError(f"{name}: the polygon has zero area (its vertices are collinear)")
     poly = shapely.Polygon(v)
     if not poly.is_valid:
         reason = explain_validity(poly)
-        if poly.area == 0.0 and "Self-intersection" not in reason:
-            raise UserError(f"{name}: the polygon has zero area (its vertices are collinear)")
         raise UserError(f"{name}: the polygon self-intersects or touches itself ({reason})")
     if not poly.area > 0.0:
         raise UserError(f"{name}: the polygon has zero area (its vertices are collinear)")
