@@ -108,7 +108,6 @@ def test_every_section_round_trips_through_overrides(experiment):
         (["icr.nope=1"], "icr.nope"),
         (["icr.thetas=[10"], "config:"),
         (["icr.timing.repeats=0"], "repeats"),
-        (["icr.figure_theta=12"], "must be one of icr.thetas"),
     ],
 )
 def test_impossible_values_are_one_line_user_errors(overrides, expected):
@@ -117,6 +116,14 @@ def test_impossible_values_are_one_line_user_errors(overrides, expected):
     message = str(info.value)
     assert expected in message
     assert "\n" not in message
+
+
+def test_cross_key_checks_are_for_the_dag():
+    """A job composes the default tree plus its own keys: no cross-key check may trip on that."""
+    cfg = icfg.compose(["++icr.thetas=[12.5]"])  # figure_theta stays 20
+    with pytest.raises(UserError, match=r"icr.figure_theta=20: must be one of icr.thetas=\[12.5\]"):
+        icfg.validate_dag(cfg)
+    icfg.validate_dag(icfg.compose(["icr.thetas=[12.5]", "icr.figure_theta=12.5"]))
 
 
 def test_config_dir_env(tmp_path, monkeypatch):

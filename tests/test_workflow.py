@@ -107,6 +107,9 @@ def test_impossible_override_fails_in_one_line():
     res = snakemake("-n", "--config", "overrides=experiment=quick icr.thetas=[10,95]")
     assert res.returncode != 0
     assert "icr.thetas: theta=95 is outside (0, 90) degrees" in res.stdout + res.stderr
+    res = snakemake("-n", "--config", "overrides=experiment=quick icr.figure_theta=15")
+    assert res.returncode != 0
+    assert "icr.figure_theta=15: must be one of icr.thetas=[10, 20]" in res.stdout + res.stderr
 
 
 def test_cli_help_lists_stages():

@@ -185,7 +185,11 @@ def _hydra_value(value: Any) -> str:
 
 
 def validate(cfg: Mapping[str, Any]) -> None:
-    """Raise UserError (one line) for an impossible value; return None when the tree is usable."""
+    """Raise UserError (one line) for an impossible value; return None when the tree is usable.
+
+    Each key is checked on its own (a job composes the default tree plus the few keys it needs,
+    so checks across keys would see a mix); :func:`validate_dag` checks how keys fit together.
+    """
     for name in STAGES:
         if not isinstance(cfg.get(name), Mapping):
             raise UserError(f"config: section {name!r} is missing")
@@ -213,10 +217,7 @@ def validate(cfg: Mapping[str, Any]) -> None:
         not isinstance(objects, (list, tuple)) or not all(isinstance(o, str) for o in objects)
     ):
         raise UserError(f"icr.objects={objects!r}: expected null (every object) or a list of names")
-    ft = icr.get("figure_theta")
-    _check_theta(ft, "icr.figure_theta")
-    if theta_label(ft) not in {theta_label(t) for t in thetas}:
-        raise UserError(f"icr.figure_theta={ft}: must be one of icr.thetas={list(thetas)}")
+    _check_theta(icr.get("figure_theta"), "icr.figure_theta")
 
     mesh = cfg["mesh"]
     tf = mesh.get("target_faces")
@@ -232,6 +233,14 @@ def validate(cfg: Mapping[str, Any]) -> None:
     for key in ("uri", "artifacts", "experiment"):
         if not isinstance(tracking.get(key), str) or not tracking[key]:
             raise UserError(f"tracking.{key}={tracking.get(key)!r}: must be a non-empty string")
+
+
+def validate_dag(cfg: Mapping[str, Any]) -> None:
+    """Checks across keys for a whole pipeline run (the Snakefile): figure_theta among thetas."""
+    icr = cfg["icr"]
+    ft, thetas = icr["figure_theta"], list(icr["thetas"])
+    if theta_label(ft) not in {theta_label(t) for t in thetas}:
+        raise UserError(f"icr.figure_theta={ft}: must be one of icr.thetas={thetas}")
 
 
 def _is_int(x: Any) -> bool:

@@ -19,6 +19,7 @@ min_version("9.0")
 CONFIG_DIR = Path(workflow.basedir) / "config"
 OVERRIDES = icfg.split_overrides(config.get("overrides", ""))
 CFG = icfg.compose(OVERRIDES, config_dir=CONFIG_DIR)
+icfg.validate_dag(CFG)
 MESH = icfg.stage(CFG, "mesh")
 ICR = icfg.stage(CFG, "icr")
 REPORT = icfg.stage(CFG, "report")
