@@ -355,6 +355,9 @@ def run_stage(section: dict | None = None, tracking: dict | None = None,
     from icrcage.tracking import stage_run
 
     section = merged(section)
+    # Impossible values fail before an MLflow run is opened.
+    settings_of(section)
+    _contact_settings(section)
     with stage_run("features", params=params or section, tracking=tracking) as run:
         table, info = build_table(section)
         out = Path(section["out_dir"])
