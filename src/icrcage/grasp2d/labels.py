@@ -176,19 +176,32 @@ def ds_report(per_object: dict[str, dict]) -> dict:
     nonzero = int(sum(v["nonzero"] for v in per_object.values()))
     ours = {"nonzero": nonzero, "zero": zero, "total": zero + nonzero,
             "nonzero_objects": int(sum(1 for v in per_object.values() if v["nonzero"]))}
+
+    def count(name, key):
+        v = per_object.get(name)
+        return f"{v[key]:,}" if v else "n/a"
+
     explanation = [
-        "The zero-score count is the number of contact pairs sharing an edge, summed over the 13 "
-        "known objects: it depends on how many of the 100 contacts fall on each edge, hence on "
-        "coordinates the thesis does not print (only the square and the diamond are fully "
-        "specified: 4 x C(25, 2) = 1,200 each here).",
-        "The non-zero count of the square and the diamond is 2 x 25 x 25 = 1,250 each (contacts on "
-        "opposing edges); the circle's depends on its contact placement along the 16 edges; "
-        "hConcaveSmall and vConcaveSmall are designed shapes here (their notch and parallel-edge "
-        "lengths set their counts).",
-        "The thesis's 9,915 non-zero grasps on five objects average about 1,983 per object; with "
-        "100 contacts that needs nearly every pair of the concave objects (at most "
-        "50 x 50 = 2,500 across two regions of 50 contacts each), so its concave objects must "
-        "have had most of their boundary on the scored parts, or its counting differed.",
+        f"Zero-score grasps: {zero:,} here against {THESIS_DS['zero']:,}. They are the contact "
+        "pairs that share an edge, summed over the known objects, so they depend on how the 100 "
+        "contacts fall on each edge, hence on coordinates the thesis does not print: only the "
+        f"square and the diamond are fully specified ({count('square', 'zero')} and "
+        f"{count('diamond', 'zero')} here: 4 x C(25, 2) = 1,200 each); the other shapes are "
+        "designed here (config/objects2d).",
+        f"Non-zero grasps: {nonzero:,} here against {THESIS_DS['nonzero']:,}. The square and the "
+        f"diamond give {count('square', 'nonzero')} and {count('diamond', 'nonzero')} (2 pairs of "
+        "opposing edges x 25 x 25 = 1,250 each, fixed by the specification); the circle "
+        f"{count('circle', 'nonzero')} (normals more than 90 degrees apart, about 7/16 of all "
+        "pairs whatever the placement); hConcaveSmall and vConcaveSmall "
+        f"{count('hConcaveSmall', 'nonzero')} and {count('vConcaveSmall', 'nonzero')} on the "
+        "shapes designed here.",
+        f"The thesis's figure leaves about {THESIS_DS['nonzero'] - 2500 - 2200:,} grasps (9,915 - "
+        "2,500 - about 2,200) to its two concave objects, about 2,600 each. With a contacts on "
+        "each of two parallel edges and b in each of two notches (a + b <= 50 of the 100), the "
+        "rule scores a^2 + b^2 <= 2,500 pairs: the thesis must have counted more edge pairs as "
+        "'opposing' (every pair of antiparallel edges, say) or counted differently; the text "
+        f"does not say which. Our D_S is {zero + nonzero:,} grasps against "
+        f"{THESIS_DS['total']:,}.",
     ]
     return {"ours": ours, "thesis": dict(THESIS_DS), "per_object": per_object,
             "explanation": explanation}
