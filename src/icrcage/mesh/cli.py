@@ -149,7 +149,16 @@ def main(argv: list[str] | None = None) -> int:
         out_dir = out or mesh_cfg.get("out_dir") or "results/meshes"
         from icrcage.mesh.prepare import run_mesh_stage
 
-        done, failed = run_mesh_stage(mesh_cfg, out_dir, objects)
+        from icrcage.tracking import stage_run
+
+        with stage_run("mesh", params={"objects": objects or "all", **mesh_cfg},
+                       run_name="mesh-" + ",".join(objects) if objects else "mesh") as run:
+            done, failed = run_mesh_stage(mesh_cfg, out_dir, objects)
+            for name, stats in done.items():
+                run.log_metrics({name: {k: stats[k] for k in ("triangles", "vertices", "area",
+                                                              "timing_s") if k in stats}})
+                for ext in ("ply", "json"):
+                    run.log_artifact(f"{out_dir}/{name}.{ext}")
         for exc in failed.values():
             print(f"error: {exc}", file=sys.stderr)
         if len(done) + len(failed) > 1:

@@ -95,7 +95,14 @@ def _tables(argv: list[str]) -> None:
     p.add_argument("overrides", nargs="*", metavar="key=value", help="config overrides")
     args = p.parse_args(argv)
     cfg = load_cfg(args.overrides)
-    make_tables(args.summaries, args.out, cfg, meshes_dir=args.meshes)
+    from icrcage.tracking import stage_run
+
+    with stage_run("tables", params={"summaries": str(args.summaries), **cfg}) as run:
+        tables = make_tables(args.summaries, args.out, cfg, meshes_dir=args.meshes)
+        for name, frame in tables.items():
+            run.log_metrics({f"{name}_rows": len(frame)})
+            for ext in ("csv", "md"):
+                run.log_artifact(args.out / f"{name}.{ext}")
 
 
 def _figures(argv: list[str]) -> None:
@@ -112,7 +119,13 @@ def _figures(argv: list[str]) -> None:
     p.add_argument("overrides", nargs="*", metavar="key=value", help="config overrides")
     args = p.parse_args(argv)
     cfg = load_cfg(args.overrides)
-    make_figures(args.name, args.mesh, args.icr, args.out, cfg)
+    from icrcage.tracking import stage_run
+
+    params = {"object": args.name, "mesh": str(args.mesh), "icr": str(args.icr),
+              **cfg.get("figures", {})}
+    with stage_run("figures", params=params, run_name=f"figures-{args.name}") as run:
+        for path in make_figures(args.name, args.mesh, args.icr, args.out, cfg):
+            run.log_artifact(path)
 
 
 def tables_main(argv: Sequence[str] | None = None) -> int:
