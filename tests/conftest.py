@@ -12,8 +12,10 @@ import pytest
 @pytest.fixture(scope="session", autouse=True)
 def private_tracking_store(tmp_path_factory):
     store = tmp_path_factory.mktemp("mlflow") / "mlflow.db"
-    saved = {k: os.environ.get(k) for k in ("MLFLOW_TRACKING_URI", "ICRCAGE_PARENT_RUN_ID")}
+    keys = ("MLFLOW_TRACKING_URI", "ICRCAGE_PARENT_RUN_ID", "ICRCAGE_MLFLOW_ARTIFACTS")
+    saved = {k: os.environ.get(k) for k in keys}
     os.environ["MLFLOW_TRACKING_URI"] = f"sqlite:///{store}"
+    os.environ["ICRCAGE_MLFLOW_ARTIFACTS"] = str(store.parent / "mlruns")
     os.environ.pop("ICRCAGE_PARENT_RUN_ID", None)
     yield store
     for key, value in saved.items():

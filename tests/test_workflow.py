@@ -30,6 +30,7 @@ WORKFLOW_FILES = ("Snakefile", "config", "workflow", "profiles")
 def _env() -> dict[str, str]:
     env = {k: v for k, v in os.environ.items()
            if k not in (tracking.ENV_URI, tracking.ENV_PARENT, tracking.ENV_ENABLED,
+                        tracking.ENV_ARTIFACTS,
                         "ICRCAGE_CONFIG_DIR", "SNAKEMAKE_PROFILE")}
     env["PATH"] = f"{BIN}{os.pathsep}{env.get('PATH', '')}"
     return env
@@ -188,10 +189,29 @@ def test_quick_tables_and_figures(quick_run):
         for theta in (10, 20):
             for variant in ("cpu-t2", "cpu-t1", "reference-t1"):
                 assert (results / "icr" / obj / f"theta{theta}" / variant / "summary.json").is_file()
-    # chapter 4: the 2D feature table and its figures
-    assert (results / "features" / "features.parquet").stat().st_size > 0
-    assert (results / "features" / "datasets.md").is_file()
-    assert list((results / "figures").glob("fig10_*.png"))
+    # chapter 4: the 2D feature table, the object files, the dataset sizes and the figures
+    import pandas as pd
+
+    table = pd.read_parquet(results / "features" / "features.parquet")
+    known = ["circle", "square", "diamond", "hConcaveSmall", "vConcaveSmall", "ring"]
+    assert list(dict.fromkeys(table["object"])) == [*known, "horse"]
+    assert len(table) == 7 * 4950
+    features = ["f_fc", "f_hfc", "f_lm", "f_a", "f_oc", "f_c", "f_is", "f_id"]
+    assert set(features + ["kind", "i", "j", "pa_x", "nb_y", "label_D_S"]) <= set(table.columns)
+    assert table[features].ge(0).all().all() and table[features].le(1).all().all()
+    assert table.loc[table.kind == "unknown", "label_D_S"].isna().all()
+    for obj in [*known, "horse"]:
+        assert (results / "objects2d" / f"{obj}.json").is_file()
+    with open(results / "features" / "datasets.csv", newline="") as fh:
+        ds = next(csv.DictReader(fh))
+    assert ds["dataset"] == "D_S" and ds["thesis_grasps"] == "18863"
+    assert int(ds["grasps"]) == table["label_D_S"].notna().sum()
+    assert "Why D_S differs" in (results / "features" / "datasets.md").read_text()
+    for name in ("fig13_linear_mobility", "fig16_ds_histogram", "fig41_ds_grasps",
+                 "fig_smoothing", *(f"fig10_{o}" for o in [*known, "horse"])):
+        png = results / "figures" / f"{name}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", png
+    assert "features: D_S has" in (results / "logs" / "features" / "features.log").read_text()
 
 
 @pytest.mark.workflow
@@ -240,3 +260,6 @@ def test_quick_rerun_triggers(quick_run):
         "icr": 9, "tables": 1, "all": 1}
     # the 2D feature stage only
     assert dry_run("experiment=quick features.theta_deg=15", cwd=work) == {"features": 1, "all": 1}
+    # ... and again when a polygon it reads changes (last: this leaves the copy out of date)
+    (work / "config" / "objects2d" / "square.yaml").touch()
+    assert dry_run("experiment=quick", cwd=work) == {"features": 1, "all": 1}

@@ -45,6 +45,8 @@ ENV_PARENT = "ICRCAGE_PARENT_RUN_ID"
 ENV_ENABLED = "ICRCAGE_TRACKING"
 #: MLflow's own variable; overrides ``tracking.uri``.
 ENV_URI = "MLFLOW_TRACKING_URI"
+#: where new experiments keep their artifacts (default: tracking.artifacts)
+ENV_ARTIFACTS = "ICRCAGE_MLFLOW_ARTIFACTS"
 
 #: SQLite busy timeout (seconds) added to SQLite tracking URIs that do not set one.
 SQLITE_TIMEOUT_S = 60
@@ -78,6 +80,7 @@ def settings(tracking: Mapping[str, Any] | None = None) -> dict:
     if env_enabled is not None and env_enabled.strip().lower() in ("0", "false", "off", "no"):
         out["enabled"] = False
     out["uri"] = tracking_uri(out)
+    out["artifacts"] = os.environ.get(ENV_ARTIFACTS) or out["artifacts"]
     return out
 
 

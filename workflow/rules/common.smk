@@ -9,6 +9,7 @@ from snakemake.utils import min_version
 from icrcage import config as icfg
 from icrcage import tracking
 from icrcage.errors import UserError
+from icrcage.grasp2d.stage import input_files as feature_inputs
 from icrcage.grasp2d.stage import output_files as feature_outputs
 from icrcage.mesh.sources import object_names
 
@@ -47,6 +48,7 @@ if _unknown:
         f"report.figures.objects: {', '.join(_unknown)} not among the ICR objects ({', '.join(ICR_OBJECTS)})"
     )
 FEATURE_FILES = feature_outputs(FEATURES)  # role -> files of the 2D feature stage (chapter 4)
+FEATURE_INPUTS = feature_inputs(FEATURES)  # its polygon files, silhouette images, label files
 
 
 wildcard_constraints:
@@ -108,6 +110,14 @@ def icr_backend(variant):
 
 def icr_threads(variant):
     return icfg.parse_variant(variant)[1]
+
+
+def icr_job_threads(variant):
+    """Cores a job reserves: a timed variant, run locally, takes them all, so that no other job
+    shares the machine while it is timed; on a cluster it asks for its own threads only."""
+    if variant in ICR["timing"]["backends"] and workflow.local_exec:
+        return max(icr_threads(variant), workflow.cores)
+    return icr_threads(variant)
 
 
 def icr_repeats(variant):

@@ -13,7 +13,7 @@ rule icr:
         threads=lambda wildcards: icr_threads(wildcards.variant),
         repeats=lambda wildcards: icr_repeats(wildcards.variant),
         out=lambda wildcards, output: folder_of(output.summary),
-    threads: lambda wildcards: icr_threads(wildcards.variant)
+    threads: lambda wildcards: icr_job_threads(wildcards.variant)
     conda:
         "../envs/icrcage.yaml"
     shell:
