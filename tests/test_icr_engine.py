@@ -203,3 +203,17 @@ def test_bad_inputs_are_user_errors():
     bad[3, 1] = np.nan
     with pytest.raises(UserError, match="NaN"):
         from_mesh(bad, f)
+
+
+def test_triplets_on_request_agree_between_backends():
+    el = sphere(8)
+    ref = run_icr(el, 20.0, backend="reference", triplets=True)
+    cpu = run_icr(el, 20.0, backend="cpu", threads=2, triplets=True)
+    assert run_icr(el, 20.0, backend="cpu").triplets is None
+    for key in ("h", "i", "j"):
+        assert np.array_equal(ref.triplets[key], cpu.triplets[key])
+    h, i, j = cpu.triplets["h"], cpu.triplets["i"], cpu.triplets["j"]
+    assert np.all(i < j)
+    assert np.bincount(h).tolist() == [level["pairs"] for level in cpu.levels]
+    best = cpu.best
+    assert ((h == best["h"]) & (i == best["i"]) & (j == best["j"])).any()

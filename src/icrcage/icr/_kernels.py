@@ -562,3 +562,46 @@ def s0_rows(points, normals, degenerate, rows, cos2):
             if b != a and not degenerate[b]:
                 out[r, b] = fc_elements(points, normals, a, b, cos2)
     return out
+
+
+@njit(cache=True)
+def reference_collect(a_ptr, a_word, a_bits, s, count):
+    """The ``count`` pairs i < j of one level with A_i a subset of S_j, in (i, j) order."""
+    n = a_ptr.shape[0] - 1
+    out_i = np.empty(count, np.int64)
+    out_j = np.empty(count, np.int64)
+    pos = 0
+    for i in range(n - 1):
+        for j in range(i + 1, n):
+            subset = True
+            for p in range(a_ptr[i], a_ptr[i + 1]):
+                if a_bits[p] & ~s[j, a_word[p]]:
+                    subset = False
+                    break
+            if subset:
+                out_i[pos] = i
+                out_j[pos] = j
+                pos += 1
+    return out_i, out_j
+
+
+@njit(cache=True)
+def collect_pairs(pairs, lo, hi, order, count):
+    """The ``count`` unordered pairs of a symmetric pair matrix, in the caller's numbering, i < j."""
+    n = pairs.shape[0]
+    out_i = np.empty(count, np.int64)
+    out_j = np.empty(count, np.int64)
+    pos = 0
+    for a in range(n):
+        for k in range(lo[a], hi[a]):
+            word = pairs[a, k]
+            while word != ZERO:
+                b = (k << 6) + _ctz(word)
+                word &= word - U1
+                if b > a:
+                    oa = order[a]
+                    ob = order[b]
+                    out_i[pos] = min(oa, ob)
+                    out_j[pos] = max(oa, ob)
+                    pos += 1
+    return out_i, out_j

@@ -26,6 +26,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output folder (default results/icr/<mesh>/theta<θ>/<backend>-t<threads>)")
     p.add_argument("--repeats", type=int, default=1,
                    help="run R times and report the median timings (results must agree)")
+    p.add_argument("--triplets", action="store_true",
+                   help="also write triplets.npz: every ICR (h, i, j), i < j (can be huge)")
     p.add_argument("--no-track", action="store_true", help="do not log the run to MLflow")
     return p
 
@@ -35,7 +37,8 @@ def _comparable(summary: dict) -> dict:
 
 
 def run(mesh: str, theta: float, backend: str = "cpu", threads: int | None = None,
-        out: str | None = None, repeats: int = 1, track: bool = True) -> dict:
+        out: str | None = None, repeats: int = 1, track: bool = True,
+        triplets: bool = False) -> dict:
     """Run ICR on one mesh file ``repeats`` times and write its outputs; returns the summary."""
     from ..mesh.io import load_mesh
     from .elements import from_mesh
@@ -62,7 +65,8 @@ def run(mesh: str, theta: float, backend: str = "cpu", threads: int | None = Non
     results = []
     for r in range(repeats):
         log.info("%s: ICR at theta=%g with %s (run %d of %d)", mesh, theta, backend, r + 1, repeats)
-        results.append(run_icr(elements, theta, backend=backend, threads=threads))
+        results.append(run_icr(elements, theta, backend=backend, threads=threads,
+                               triplets=triplets and r == 0))
     first = results[0]
     runs = [dict(res.timing_s) for res in results]
     reference = _comparable(first.summary(elements))
@@ -77,6 +81,9 @@ def run(mesh: str, theta: float, backend: str = "cpu", threads: int | None = Non
     if out is None:
         out = Path("results/icr") / Path(mesh).stem / f"theta{theta_label(theta)}" / \
             f"{backend}-t{first.threads}"
+    if triplets:
+        extra["triplets"] = int(first.triplets["h"].size)
+        extra["triplets_note"] = "timing of run 1 includes listing the triplets"
     summary = write_icr_outputs(first, elements, vertices, faces, out, extra=extra)
     log.info("%s: best ICR %s in %.3f s (median of %d) -> %s", mesh, summary["best"] and
              {k: summary["best"][k] for k in ("h", "n1", "n2")}, timing["total"], repeats, out)
@@ -105,7 +112,7 @@ def _track(summary: dict, out) -> None:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     run(args.mesh, args.theta, backend=args.backend, threads=args.threads, out=args.out,
-        repeats=args.repeats, track=not args.no_track)
+        repeats=args.repeats, track=not args.no_track, triplets=args.triplets)
     return 0
 
 

@@ -76,6 +76,7 @@ class ICRResult:
     timing_s: dict = field(default_factory=dict)
     degenerate: int = 0
     peak_rss_mb: float = 0.0
+    triplets: dict | None = None
 
     def summary(self, elements: Elements) -> dict:
         """The ``summary.json`` layout: the run's figures plus the grasp (the two region centres)."""
@@ -136,7 +137,7 @@ def _check_threads(threads):
 
 
 def run_icr(elements: Elements, theta_deg: float, backend: str = "cpu", threads: int | None = None,
-            max_levels: int | None = None) -> ICRResult:
+            max_levels: int | None = None, triplets: bool = False) -> ICRResult:
     """Run the iterative ICR algorithm on contact elements.
 
     Parameters
@@ -151,6 +152,9 @@ def run_icr(elements: Elements, theta_deg: float, backend: str = "cpu", threads:
       Threads of the ``cpu`` back-end (default: all that numba may use); ``reference`` uses one.
     max_levels : int, optional
       Stop after this many levels (default: until termination).
+    triplets : bool
+      Also return every ICR as a triplet (h, i, j), i < j, in ``result.triplets`` (arrays ``h``,
+      ``i``, ``j``, sorted by h, i, j). The list can be huge: tens of millions on a sphere.
 
     Returns
     -------
@@ -169,7 +173,9 @@ def run_icr(elements: Elements, theta_deg: float, backend: str = "cpu", threads:
     limit = math.inf if max_levels is None else int(max_levels)
     run = _run_reference if backend == "reference" else _run_cpu
     t_start = time.perf_counter()
-    levels, element_key, saturated, t_s0 = run(elements, float(theta_deg), cos2, threads, limit)
+    found = [] if triplets else None
+    levels, element_key, saturated, t_s0 = run(elements, float(theta_deg), cos2, threads, limit,
+                                               found)
     total = time.perf_counter() - t_start
     element_q = np.where(element_key >= 0, element_key / 3.0, 0.0)
     return ICRResult(
@@ -177,7 +183,20 @@ def run_icr(elements: Elements, theta_deg: float, backend: str = "cpu", threads:
         best=_pick_best(levels), element_q=element_q, saturated=bool(saturated),
         timing_s={"s0": t_s0, "expand": total - t_s0, "total": total},
         degenerate=int(elements.degenerate.sum()), peak_rss_mb=_peak_rss_mb(),
+        triplets=None if found is None else _stack_triplets(found),
     )
+
+
+def _stack_triplets(found: list) -> dict:
+    """One level's (i, j) arrays per entry -> sorted arrays h, i, j."""
+    if not found:
+        empty = np.zeros(0, np.int64)
+        return {"h": empty, "i": empty, "j": empty.copy()}
+    h = np.concatenate([np.full(len(i), level, np.int64) for level, (i, _) in enumerate(found)])
+    i = np.concatenate([pair[0] for pair in found])
+    j = np.concatenate([pair[1] for pair in found])
+    order = np.lexsort((j, i, h))
+    return {"h": h[order], "i": i[order], "j": j[order]}
 
 
 def warm_up(backend: str = "cpu", threads: int | None = None) -> None:
@@ -199,7 +218,7 @@ def _log_level(h, count, key):
     log.info("level h=%d: %d ICR pairs, best Q %.2f", h, count, key / 3.0)
 
 
-def _run_reference(el: Elements, theta_deg, cos2, threads, limit):
+def _run_reference(el: Elements, theta_deg, cos2, threads, limit, found=None):
     from . import _kernels as k
 
     t0 = time.perf_counter()
@@ -220,6 +239,8 @@ def _run_reference(el: Elements, theta_deg, cos2, threads, limit):
             break
         _log_level(h, count, key)
         levels.append(_level_record(h, count, key, i, j, a_size[i], a_size[j]))
+        if found is not None:
+            found.append(k.reference_collect(a_ptr, a_word, a_bits, s, count))
         a_ptr, a_word, a_bits, new_size = k.reference_update_a(
             a_ptr, a_word, a_bits, el.indptr, el.indices, w)
         if np.array_equal(new_size[paired], a_size[paired]):
@@ -300,7 +321,7 @@ def _block_bounds(points, normals, degenerate):
 PRUNE_MARGIN = 1e-6
 
 
-def _run_cpu(el: Elements, theta_deg, cos2, threads, limit):
+def _run_cpu(el: Elements, theta_deg, cos2, threads, limit, found=None):
     from . import _kernels as k
 
     t0 = time.perf_counter()
@@ -349,6 +370,8 @@ def _run_cpu(el: Elements, theta_deg, cos2, threads, limit):
         i, j = int(row_i[pick]), int(row_j[pick])
         _log_level(h, count, key)
         levels.append(_level_record(h, count, key, i, j, size_h[inv[i]], size_h[inv[j]]))
+        if found is not None:
+            found.append(k.collect_pairs(pairs, lo, hi, order, count))
         if np.array_equal(size_next[active], size_h[active]):
             saturated = True
             break

@@ -66,6 +66,10 @@ def write_icr_outputs(result: ICRResult, elements: Elements, vertices: np.ndarra
     buffer = io.BytesIO()
     np.savez_compressed(buffer, **masks, **({k: b[k] for k in ("h", "i", "j")} if b else {}))
     atomic_write(out / "regions.npz", buffer.getvalue())
+    if result.triplets is not None:
+        buffer = io.BytesIO()
+        np.savez_compressed(buffer, **{k: v.astype(np.int32) for k, v in result.triplets.items()})
+        atomic_write(out / "triplets.npz", buffer.getvalue())
     atomic_write(out / "best_icr.ply",
                  ply_bytes(vertices, faces, comment, face_colors=face_colours(masks, elements.n)))
     # The summary goes last: its presence means the whole output is there.
