@@ -223,8 +223,8 @@ def test_icr_levels_agree_with_run_icr(tables):
 
     c, _ = tables["circle"]
     levels = icr_levels(c.points, c.normals, 20.0, 5)
-    res = run_icr(from_contacts(c.points, c.normals), 20.0, backend="cpu", threads=1,
-                  max_levels=6)
+    # the reference back-end (Appendix C as written) gives the same levels
+    res = run_icr(from_contacts(c.points, c.normals), 20.0, backend="reference", max_levels=6)
     upper = np.triu(np.ones((100, 100), bool), 1)
     for level in res.levels:
         assert int(((levels >= level["h"]) & upper).sum()) == level["pairs"]

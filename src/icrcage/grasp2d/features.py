@@ -28,8 +28,8 @@ feature lies in [0, 1]:
           ``r`` places of a and of b along the boundary, the fraction in force closure.
 ``f_is``  ICR size: the largest adjacency distance ``h <= r`` at which every pair of the two regions
           is in force closure, over r (0 when even the grasp itself is not). Computed for all grasps
-          at once by the ICR engine's pair-matrix recurrence on the cycle graph of the contacts
-          (:func:`icr_levels`).
+          at once by one run of the ICR engine on the cycle graph of the contacts, which lists
+          every ICR (h, i, j) up to h = r (:func:`icr_levels`).
 
 Choices the thesis leaves open (documented in docs/grasp2d.md):
 
@@ -48,13 +48,14 @@ Choices the thesis leaves open (documented in docs/grasp2d.md):
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from icrcage.errors import UserError
-from icrcage.geometry.force_closure import cos2_of, force_closure_mask
+from icrcage.geometry.force_closure import force_closure_mask
 
 from .contacts import Contacts, grasp_pairs
 
@@ -177,10 +178,10 @@ def icr_levels(points: np.ndarray, normals: np.ndarray, theta_deg: float, h_max:
     """For every pair of contacts, the largest adjacency distance ``h <= h_max`` of an ICR.
 
     The contacts become the ICR engine's elements on their cycle graph
-    (:func:`icrcage.icr.from_contacts`); S^0 comes from the engine's kernel, and each level from the
-    engine's own recurrence ``P_{h+1} = E (E P_h)^T`` (E: erosion of the rows by the closed 1-ring),
-    the steps of :func:`icrcage.icr.engine._run_cpu`. ``P_h[i, j]`` is exactly "every pair of
-    ``B_h(i) x B_h(j)`` is in force closure", so the result is the brute-force definition of f_is.
+    (:func:`icrcage.icr.from_contacts`) and one engine run (:func:`icrcage.icr.run_icr`, levels
+    0 .. h_max) lists every ICR as a triplet (h, i, j). The engine's pair (i, j) at level h means
+    exactly "every pair of ``B_h(i) x B_h(j)`` is in force closure" (balls of the cycle graph: the
+    2h + 1 contacts around each), the definition of f_is.
 
     Parameters
     ----------
@@ -189,45 +190,30 @@ def icr_levels(points: np.ndarray, normals: np.ndarray, theta_deg: float, h_max:
     theta_deg : float
     h_max : int
     threads : int
+      Threads of the engine's ``cpu`` back-end.
 
     Returns
     -------
     levels : (n, n) int8
       Symmetric; -1 where even ``(i, j)`` itself is not in force closure (and on the diagonal).
     """
-    from icrcage.icr import _kernels as k
-    from icrcage.icr import from_contacts
+    from icrcage.icr import from_contacts, run_icr
 
     el = from_contacts(points, normals)
-    cos2 = cos2_of(theta_deg)
-    threads = int(threads)
-    k.set_threads(threads)
-    n = el.n
-    pairs = k.s0_reference(el.points, el.normals, el.degenerate, cos2)
-    lo, hi = np.zeros(n, np.int64), np.zeros(n, np.int64)
-    k.row_ranges(pairs, lo, hi, threads)
-    scratch = np.zeros_like(pairs)
-    s_lo, s_hi = np.zeros(n, np.int64), np.zeros(n, np.int64)
-    levels = np.full((n, n), -1, dtype=np.int8)
-    for h in range(int(h_max) + 1):
-        bits = _unpack_rows(pairs, n)
-        if not bits.any():
-            break
-        levels[bits] = h
-        if h == h_max:
-            break
-        k.erode_rows(pairs, lo, hi, el.indptr, el.indices, scratch, s_lo, s_hi, threads)
-        k.transpose_bits(scratch, s_lo, s_hi, pairs, lo, hi, threads)
-        k.erode_rows(pairs, lo, hi, el.indptr, el.indices, scratch, s_lo, s_hi, threads)
-        pairs, scratch = scratch, pairs
-        lo, hi, s_lo, s_hi = s_lo, s_hi, lo, hi
+    icr_log = logging.getLogger("icrcage.icr")
+    old = icr_log.level
+    icr_log.setLevel(logging.WARNING)  # one line per level and object would drown the progress
+    try:
+        res = run_icr(el, float(theta_deg), backend="cpu", threads=int(threads),
+                      max_levels=int(h_max) + 1, triplets=True)
+    finally:
+        icr_log.setLevel(old)
+    t = res.triplets
+    levels = np.full((el.n, el.n), -1, dtype=np.int8)
+    # Triplets come sorted by h, so later (larger) levels overwrite earlier ones.
+    levels[t["i"], t["j"]] = t["h"]
+    levels[t["j"], t["i"]] = t["h"]
     return levels
-
-
-def _unpack_rows(matrix: np.ndarray, n: int) -> np.ndarray:
-    """(n, w) uint64 bit rows (bit j & 63 of word j >> 6) -> (n, n) bool."""
-    as_bytes = np.ascontiguousarray(matrix.astype("<u8", copy=False)).view(np.uint8)
-    return np.unpackbits(as_bytes, axis=1, bitorder="little")[:, :n].astype(bool)
 
 
 def window_counts(mask: np.ndarray, r: int) -> np.ndarray:
