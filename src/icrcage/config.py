@@ -234,6 +234,13 @@ def validate(cfg: Mapping[str, Any]) -> None:
         if not isinstance(tracking.get(key), str) or not tracking[key]:
             raise UserError(f"tracking.{key}={tracking.get(key)!r}: must be a non-empty string")
 
+    features = cfg.get("features")
+    if isinstance(features, Mapping):
+        # The 2D feature stage checks its own keys (numpy only; no geometry library imported).
+        from icrcage.grasp2d.stage import check_section
+
+        check_section(dict(features))
+
 
 def validate_dag(cfg: Mapping[str, Any]) -> None:
     """Checks across keys for a whole pipeline run (the Snakefile): figure_theta among thetas."""

@@ -12,7 +12,7 @@ figures and the JSON files need; ``run_stage(section, tracking)`` writes
 
 all atomically, and logs the parameters, dataset sizes and figures to MLflow
 (:func:`icrcage.tracking.stage_run`). ``object_names`` and ``output_files`` list the outputs
-without computing anything, for the Snakefile.
+without computing anything, and ``input_files`` the files it reads, for the Snakefile.
 """
 
 from __future__ import annotations
@@ -325,6 +325,42 @@ def figure_files(section: dict | None, names: list[str] | None = None) -> list[s
     return [str(folder / f) for f in figure_names(section, names)]
 
 
+def input_files(section: dict | None) -> list[str]:
+    """The files the stage reads (cheap): the known objects' YAML files, the silhouette images of
+    the folders, the label files. scikit-image's bundled silhouettes are package data."""
+    from .objects import objects_dir
+    from .silhouettes import silhouette_sources
+
+    section = merged(section)
+    folder = objects_dir()
+    out = [str(folder / f"{name}.yaml") for name in section["known"] or []]
+    out += [src for _, src, _ in silhouette_sources(section["silhouettes"])
+            if not src.startswith("skimage.data.")]
+    out += [str(p) for p in section["labels"].get("files") or []]
+    return out
+
+
+def check_section(section: dict) -> None:
+    """Raise UserError (one line) for an impossible value of the features section.
+
+    Every key is checked on its own, as :func:`icrcage.config.validate` does for the other
+    sections; objects, images and label files are checked when the stage reads them.
+    """
+    section = merged(section)
+    settings_of(section)
+    _contact_settings(section)
+    known = section["known"]
+    if not isinstance(known, (list, tuple)) or not all(isinstance(k, str) for k in known):
+        raise UserError(f"features.known={known!r}: expected a list of object names")
+    files = section["labels"].get("files")
+    if not isinstance(files, (list, tuple)) or not all(isinstance(f, str) for f in files):
+        raise UserError(f"features.labels.files={files!r}: expected a list of CSV paths")
+    folders = section["silhouettes"].get("folders")
+    if not isinstance(folders, (list, tuple)):
+        raise UserError(f"features.silhouettes.folders={folders!r}: expected a list of "
+                        "{path, first, required}")
+
+
 def output_files(section: dict | None) -> dict[str, list[str]]:
     """Every file the stage writes, by role: ``table``, ``datasets``, ``objects``, ``figures``."""
     section = merged(section)
@@ -356,8 +392,7 @@ def run_stage(section: dict | None = None, tracking: dict | None = None,
 
     section = merged(section)
     # Impossible values fail before an MLflow run is opened.
-    settings_of(section)
-    _contact_settings(section)
+    check_section(section)
     with stage_run("features", params=params or section, tracking=tracking) as run:
         table, info = build_table(section)
         out = Path(section["out_dir"])
