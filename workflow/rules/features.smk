@@ -1,4 +1,6 @@
 rule features:
+    input:
+        FEATURE_INPUTS,
     output:
         table=report(
             FEATURE_FILES["table"][0], caption="../report/features.rst", category="Chapter 4"
