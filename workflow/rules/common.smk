@@ -10,7 +10,6 @@ from icrcage import config as icfg
 from icrcage import tracking
 from icrcage.errors import UserError
 from icrcage.grasp2d.stage import input_files as feature_inputs
-from icrcage.grasp2d.stage import input_files as feature_inputs
 from icrcage.grasp2d.stage import output_files as feature_outputs
 from icrcage.mesh.sources import object_names
 
@@ -49,7 +48,6 @@ if _unknown:
         f"report.figures.objects: {', '.join(_unknown)} not among the ICR objects ({', '.join(ICR_OBJECTS)})"
     )
 FEATURE_FILES = feature_outputs(FEATURES)  # role -> files of the 2D feature stage (chapter 4)
-FEATURE_INPUTS = feature_inputs(FEATURES)  # its polygon files, silhouette images, label files
 FEATURE_INPUTS = feature_inputs(FEATURES)  # its polygon files, silhouette images, label files
 
 
