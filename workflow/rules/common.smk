@@ -2,6 +2,7 @@
 # and the MLflow parent run of this invocation.
 
 import os
+import sys
 from pathlib import Path
 
 from snakemake.utils import min_version
@@ -14,6 +15,10 @@ from icrcage.grasp2d.stage import output_files as feature_outputs
 from icrcage.mesh.sources import object_names
 
 min_version("9.0")
+
+# Jobs call the stage CLI `icrcage`: find it beside the Python that runs this workflow, so that
+# `.venv/bin/snakemake` works without an activated environment.
+os.environ["PATH"] = os.pathsep.join([str(Path(sys.executable).parent), os.environ.get("PATH", "")])
 
 # ---- configuration: composed once, from `--config overrides="key=value ..."` ----------------
 
