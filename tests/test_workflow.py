@@ -207,8 +207,9 @@ def test_quick_tables_and_figures(quick_run):
     assert ds["dataset"] == "D_S" and ds["thesis_grasps"] == "18863"
     assert int(ds["grasps"]) == table["label_D_S"].notna().sum()
     assert "Why D_S differs" in (results / "features" / "datasets.md").read_text()
-    for name in ("fig13_linear_mobility", "fig16_ds_histogram", "fig41_ds_grasps",
-                 "fig_smoothing", *(f"fig10_{o}" for o in [*known, "horse"])):
+    for name in ("fig13_linear_mobility", "fig14_known_objects", "fig15_unknown_objects",
+                 "fig16_ds_histogram", "fig41_ds_grasps", "fig_smoothing",
+                 *(f"fig10_{o}" for o in [*known, "horse"])):
         png = results / "figures" / f"{name}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", png
     assert "features: D_S has" in (results / "logs" / "features" / "features.log").read_text()

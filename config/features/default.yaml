@@ -1,7 +1,7 @@
 # Feature-table stage (thesis §4.2-4.4, Appendix D): `icrcage features [key=value ...]`.
 # Writes <out_dir>/features.parquet (+ datasets.csv/.md), <objects_dir>/<object>.json and the
-# figures fig10_<object>, fig13_linear_mobility, fig16_ds_histogram, fig41_ds_grasps, fig_smoothing
-# under <figures_dir>. Mirrors icrcage.grasp2d.stage.DEFAULTS; see docs/grasp2d.md.
+# figures fig10_<object>, fig13_linear_mobility, fig14_known_objects, fig15_unknown_objects,
+# fig16_ds_histogram, fig41_ds_grasps, fig_smoothing under <figures_dir>. Mirrors icrcage.grasp2d.stage.DEFAULTS; see docs/grasp2d.md.
 
 # Known objects (Figure 14): config/objects2d/<name>.yaml each.
 known: [circle, square, diamond, hShape, ring, sShape, bottle, driller, glass, hConcave,

@@ -1,5 +1,7 @@
 """Figures of thesis chapter 4 from the feature table (matplotlib, Agg, written atomically).
 
+* ``fig14_known_objects.png``, ``fig15_unknown_objects.png`` (Figures 14 and 15): every known /
+  unknown object of the table, drawn in a grid.
 * ``fig10_<object>.png`` (Figure 10): the polygon, its vertices (black dots), its contact points
   (yellow) and their outward normals (black lines).
 * ``fig13_linear_mobility.png`` (Figure 13): for a few grasps (``figures.mobility``: object, i, j,
@@ -58,6 +60,7 @@ def figure_names(section: dict, names: list[str]) -> list[str]:
     chosen = fig.get("contacts_objects")
     chosen = names if chosen is None else [n for n in chosen if n in names]
     out = [f"fig10_{n}.png" for n in chosen]
+    out += ["fig14_known_objects.png", "fig15_unknown_objects.png"]
     out += ["fig13_linear_mobility.png"]
     if section["labels"].get("synthetic", True) or section["labels"].get("files"):
         out += ["fig16_ds_histogram.png"]
@@ -79,6 +82,28 @@ def _draw_polygon(ax, vertices: np.ndarray, alpha: float = 1.0) -> None:
     ax.set_ylim(lo[1] - pad, hi[1] + pad)
     ax.set_xticks([])
     ax.set_yticks([])
+
+
+def objects_figure(objects: list, title: str, path: Path, dpi: int = 100) -> Path:
+    """Figures 14 / 15: the objects in a grid, each in its own frame."""
+    plt = _plt()
+    if not objects:
+        fig, ax = plt.subplots(figsize=(4, 2))
+        ax.text(0.5, 0.5, f"{title}:\nnone in this configuration", ha="center", va="center")
+        ax.axis("off")
+        return _save(fig, path, dpi)
+    cols = min(len(objects), 6)
+    rows = max(1, -(-len(objects) // cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(2.2 * cols, 2.3 * rows), squeeze=False)
+    for ax in axes.ravel():
+        ax.axis("off")
+    for ax, obj in zip(axes.ravel(), objects):
+        _draw_polygon(ax, obj.vertices)
+        ax.axis("on")
+        ax.set_title(obj.name, fontsize=8)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    return _save(fig, path, dpi)
 
 
 def _normal_length(vertices: np.ndarray) -> float:
@@ -317,6 +342,12 @@ def draw_all(table, info: dict, section: dict) -> list[Path]:
         if name.startswith("fig10_"):
             obj = objects[name[len("fig10_"):-len(".png")]]
             out.append(contacts_figure(obj, info["contacts"][obj.name], path, dpi))
+        elif name in ("fig14_known_objects.png", "fig15_unknown_objects.png"):
+            kind = "known" if name.startswith("fig14") else "unknown"
+            title = ("Known objects (thesis Figure 14)" if kind == "known"
+                     else "Unknown objects: silhouettes (thesis Figure 15)")
+            out.append(objects_figure([o for o in objects.values() if o.kind == kind], title,
+                                      path, dpi))
         elif name == "fig13_linear_mobility.png":
             out.append(mobility_figure(objects, section, path, dpi))
         elif name == "fig16_ds_histogram.png":
