@@ -13,7 +13,7 @@ CORES ?= all
 SNAKEMAKE_ARGS ?=
 PYTEST_ARGS ?=
 
-.PHONY: help venv run quick test lint bench lock check-lock
+.PHONY: help venv run quick test lint bench lock check-lock gpu
 
 help:
 	@echo "make run     set up .venv if needed, then run the whole pipeline (snakemake --cores $(CORES))"
@@ -23,6 +23,7 @@ help:
 	@echo "make bench   benchmarks/icr_backends.py"
 	@echo "make venv    only set up .venv from environment.lock"
 	@echo "make lock    regenerate environment.lock from pyproject.toml (uv)"
+	@echo "make gpu     add the GPU extra (environment.gpu.lock: pycuda, built against CUDA) to .venv"
 
 venv:
 	@bash scripts/bootstrap.sh
@@ -44,6 +45,10 @@ bench: venv
 
 lock:
 	@bash scripts/lock.sh
+
+# The GPU extra: pycuda, compiled here against the CUDA toolkit (nvcc on PATH) and the NVIDIA driver.
+gpu: venv
+	@bash scripts/install-gpu.sh $(PY)
 
 check-lock:
 	@bash scripts/check-lock.sh environment.lock && echo "environment.lock: ok"
