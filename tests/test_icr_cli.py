@@ -92,3 +92,24 @@ def test_missing_file(tmp_path):
     proc = icrcage("icr", tmp_path / "nope.ply", "--theta", 20, "--no-track")
     assert proc.returncode == 2
     assert proc.stderr.strip() == f"error: {tmp_path / 'nope.ply'}: no such file"
+
+
+def test_stage_mode_runs_every_object_theta_and_variant_of_the_config(tmp_path):
+    """`icrcage icr key=value ...` = the ICR stage of the config tree, into results/icr."""
+    assert icrcage("mesh", "experiment=quick", "object=sphere_s", cwd=tmp_path).returncode == 0
+    proc = icrcage("icr", "experiment=quick", "icr.objects=[sphere_s]", "icr.thetas=[10,20]",
+                   "icr.timing.backends=[reference-t1]", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    found = sorted(p.relative_to(tmp_path / "results/icr").parent.as_posix()
+                   for p in (tmp_path / "results/icr").rglob("summary.json"))
+    assert found == ["sphere_s/theta10/cpu-t2", "sphere_s/theta10/reference-t1",
+                     "sphere_s/theta20/cpu-t2", "sphere_s/theta20/reference-t1"]
+    best = json.loads((tmp_path / "results/icr/sphere_s/theta20/reference-t1/summary.json")
+                      .read_text())["best"]
+    assert (best["h"], best["n1"], best["n2"]) == (1, 4, 4)  # Table 2, Sphere S, theta 20
+
+
+def test_stage_mode_without_meshes_says_what_to_run(tmp_path):
+    proc = icrcage("icr", "experiment=quick", cwd=tmp_path)
+    assert proc.returncode == 2
+    assert "run `icrcage mesh` first" in proc.stderr and "Traceback" not in proc.stderr

@@ -1,4 +1,4 @@
-"""``icrcage icr MESH --theta DEG [--backend reference|cpu] [--threads N] [--out DIR]``.
+"""``icrcage icr MESH --theta DEG [--backend reference|cpu|cuda|auto] [--threads N] [--out DIR]``.
 
 Runs the ICR engine on one mesh exactly as given (no remeshing, face order kept) and writes
 ``summary.json``, ``element_q.npz``, ``regions.npz`` and ``best_icr.ply`` to DIR.
@@ -20,10 +20,15 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="icrcage icr", description=__doc__.splitlines()[0])
     p.add_argument("mesh", help="mesh file (PLY, OBJ, STL, OFF, GLB), used as given")
     p.add_argument("--theta", type=float, required=True, help="friction-cone half-angle, degrees")
-    p.add_argument("--backend", default="cpu", help="reference or cpu (default cpu)")
-    p.add_argument("--threads", type=int, default=None, help="threads of the cpu back-end")
+    p.add_argument("--backend", default="cpu",
+                   help="reference, cpu, cuda (an NVIDIA GPU; `make gpu` installs pycuda) or auto "
+                        "(cuda where it can run, else cpu; the summary records which ran); "
+                        "default cpu")
+    p.add_argument("--threads", type=int, default=None,
+                   help="threads of the cpu back-end (cuda runs on one host thread)")
     p.add_argument("--out", default=None,
-                   help="output folder (default results/icr/<mesh>/theta<θ>/<backend>-t<threads>)")
+                   help="output folder (default results/icr/<mesh>/theta<θ>/<backend>-t<threads>, "
+                        "named by the back-end that ran)")
     p.add_argument("--repeats", type=int, default=1,
                    help="run R times and report the median timings (results must agree)")
     p.add_argument("--triplets", action="store_true",
@@ -42,8 +47,9 @@ def run(mesh: str, theta: float, backend: str = "cpu", threads: int | None = Non
     """Run ICR on one mesh file ``repeats`` times and write its outputs; returns the summary."""
     from ..mesh.io import load_mesh
     from .elements import from_mesh
+    from ..config import theta_label
     from .engine import run_icr, warm_up
-    from .outputs import theta_label, write_icr_outputs
+    from .outputs import write_icr_outputs
 
     from ..geometry.force_closure import cos2_of
     from .engine import BACKENDS
@@ -80,7 +86,7 @@ def run(mesh: str, theta: float, backend: str = "cpu", threads: int | None = Non
     extra = {"mesh": str(mesh), "repeats": repeats, "timing_runs_s": runs}
     if out is None:
         out = Path("results/icr") / Path(mesh).stem / f"theta{theta_label(theta)}" / \
-            f"{backend}-t{first.threads}"
+            f"{first.backend}-t{first.threads}"
     if triplets:
         extra["triplets"] = int(first.triplets["h"].size)
         extra["triplets_note"] = "timing of run 1 includes listing the triplets"
@@ -109,7 +115,37 @@ def _track(summary: dict, out) -> None:
             run.log_artifact(Path(out) / name)
 
 
+def run_stage(overrides: list[str], meshes: str = "results/meshes",
+              out: str = "results/icr") -> list[dict]:
+    """The whole ICR stage from the config tree: objects x thetas x variants."""
+    from .. import config as icfg
+    from ..mesh.sources import object_names
+
+    cfg = icfg.compose(overrides)
+    icfg.validate_dag(cfg)
+    icr = icfg.stage(cfg, "icr")
+    objects = list(icr["objects"] or object_names(icfg.stage(cfg, "mesh")))
+    missing = [o for o in objects if not (Path(meshes) / f"{o}.ply").exists()]
+    if missing:
+        raise UserError(f"{meshes}: no prepared mesh for {', '.join(missing)} "
+                        "(run `icrcage mesh` first)")
+    summaries = []
+    jobs = [(o, t, v) for o in objects for t in icr["thetas"] for v in icfg.icr_variants(icr)]
+    for k, (obj, theta, variant) in enumerate(jobs, 1):
+        backend, threads = icfg.parse_variant(variant)
+        repeats = icr["timing"]["repeats"] if variant in icr["timing"]["backends"] else 1
+        log.info("job %d of %d: %s theta=%s %s", k, len(jobs), obj, theta, variant)
+        folder = Path(out) / obj / f"theta{icfg.theta_label(theta)}" / variant
+        summaries.append(run(str(Path(meshes) / f"{obj}.ply"), float(theta), backend, threads,
+                             str(folder), repeats))
+    return summaries
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = list(argv or [])
+    if not argv or all("=" in a and not a.startswith("-") for a in argv):
+        run_stage(argv)
+        return 0
     args = build_parser().parse_args(argv)
     run(args.mesh, args.theta, backend=args.backend, threads=args.threads, out=args.out,
         repeats=args.repeats, track=not args.no_track, triplets=args.triplets)

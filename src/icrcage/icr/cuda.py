@@ -36,6 +36,7 @@ import math
 import re
 import shutil
 import time
+import warnings
 from dataclasses import dataclass
 from importlib import resources
 
@@ -183,6 +184,12 @@ class Device:
     """What the host code needs from a device. Buffers are opaque objects with ``nbytes``."""
 
     name = "device"
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
 
     def prepare(self, k: int, d: int) -> None:
         """Compile (or load) the kernels for elements of ``k`` extreme points in dimension ``d``."""
@@ -343,7 +350,9 @@ def _probe() -> str | None:
     except ImportError:
         return "pycuda is not installed (make gpu installs it; see README, GPU back-end)"
     try:
-        import pycuda.driver as drv
+        with warnings.catch_warnings():  # pycuda warns before it raises: one line is enough
+            warnings.simplefilter("ignore")
+            import pycuda.driver as drv
     except ImportError as exc:
         return f"pycuda cannot load the NVIDIA driver library libcuda ({_one_line(exc)})"
     try:
@@ -423,15 +432,18 @@ def check_threads(threads) -> int:
 # the run
 
 
-def run(el, theta_deg, cos2, threads, limit):
+def run(el, theta_deg, cos2, threads, limit, found=None):
     """Engine entry point (same contract as ``engine._run_cpu``): on this process's device."""
     dev = device()
     with dev:
-        return run_on(dev, el, cos2, limit)
+        return run_on(dev, el, cos2, limit, found)
 
 
-def run_on(dev: Device, el, cos2: float, limit):
+def run_on(dev: Device, el, cos2: float, limit, found: list | None = None):
     """The whole ICR on ``dev``.
+
+    ``found``, when a list, receives each level's ICRs as arrays (i, j), i < j, as the engine's
+    ``triplets`` option asks: that copies the level's pair matrix to the host, once per level.
 
     Returns
     -------
@@ -457,7 +469,8 @@ def run_on(dev: Device, el, cos2: float, limit):
     def upload(array):
         array = np.ascontiguousarray(array)
         buf = alloc(array.nbytes)
-        dev.htod(buf, array)
+        if array.nbytes:
+            dev.htod(buf, array)
         return buf
 
     try:
@@ -498,6 +511,8 @@ def run_on(dev: Device, el, cos2: float, limit):
             i, j = ij >> 32, ij & 0xFFFFFFFF
             _log_level(h, count, key)
             levels.append(_level_record(h, count, key, i, j, int(stats[ST_N1]), int(stats[ST_N2])))
+            if found is not None:
+                found.append(_collect(dev, pairs, n, w, rows, count))
             if int(stats[ST_GROW]) == 0:
                 saturated = True
                 break
@@ -515,3 +530,14 @@ def run_on(dev: Device, el, cos2: float, limit):
         for buf in buffers:
             dev.free(buf)
     return levels, element_key, saturated, t_s0
+
+
+def _collect(dev: Device, pairs, n: int, w: int, rows: int, count: int):
+    """The level's pairs i < j, from a host copy of the pair matrix (the ``triplets`` option)."""
+    from . import _kernels
+
+    host = np.empty((rows, w), np.uint64)
+    dev.dtoh(host, pairs)
+    ids = np.arange(n, dtype=np.int64)
+    return _kernels.collect_pairs(host[:n], np.zeros(n, np.int64), np.full(n, w, np.int64), ids,
+                                  count)

@@ -40,7 +40,7 @@ from .elements import Elements
 
 log = logging.getLogger("icrcage.icr")
 
-BACKENDS = ("reference", "cpu")
+BACKENDS = ("reference", "cpu", "cuda", "auto")
 ALPHA = 4.0 / 3.0
 
 
@@ -146,8 +146,9 @@ def run_icr(elements: Elements, theta_deg: float, backend: str = "cpu", threads:
       Extreme points, normals and adjacency (see :mod:`icrcage.icr.elements`).
     theta_deg : float
       Friction-cone half-angle in degrees, in (0, 90).
-    backend : {"reference", "cpu"}
-      Which engine runs (same result either way).
+    backend : {"reference", "cpu", "cuda", "auto"}
+      Which engine runs (same result either way). ``cuda`` runs on an NVIDIA GPU (:mod:`.cuda`);
+      ``auto`` is ``cuda`` where it can run, else ``cpu``; ``result.backend`` is the one that ran.
     threads : int, optional
       Threads of the ``cpu`` back-end (default: all that numba may use); ``reference`` uses one.
     max_levels : int, optional
@@ -166,12 +167,21 @@ def run_icr(elements: Elements, theta_deg: float, backend: str = "cpu", threads:
         cos2 = cos2_of(theta_deg)
     except ValueError as exc:
         raise UserError(str(exc)) from None
-    threads = 1 if backend == "reference" else _check_threads(threads)
+    if backend in ("cuda", "auto"):
+        from . import cuda
+
+        backend = cuda.resolve_backend(backend, elements)
+    if backend == "cuda":
+        threads = cuda.check_threads(threads)  # one host thread drives the device
+    else:
+        threads = 1 if backend == "reference" else _check_threads(threads)
     from . import _kernels
 
     _kernels.set_threads(threads)
     limit = math.inf if max_levels is None else int(max_levels)
     run = _run_reference if backend == "reference" else _run_cpu
+    if backend == "cuda":
+        run = cuda.run
     t_start = time.perf_counter()
     found = [] if triplets else None
     levels, element_key, saturated, t_s0 = run(elements, float(theta_deg), cos2, threads, limit,

@@ -76,8 +76,3 @@ def write_icr_outputs(result: ICRResult, elements: Elements, vertices: np.ndarra
     atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     return summary
 
-
-def theta_label(theta_deg: float) -> str:
-    """Folder label of a friction angle: ``20`` for 20.0, ``12.5`` for 12.5."""
-    theta = float(theta_deg)
-    return str(int(theta)) if theta.is_integer() else repr(theta)
