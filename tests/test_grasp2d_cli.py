@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import shutil
 from pathlib import Path
 
@@ -31,10 +32,11 @@ def work(tmp_path, monkeypatch):
     return tmp_path
 
 
-def test_stage_writes_table_objects_datasets_and_figures(work, capsys):
+def test_stage_writes_table_objects_datasets_and_figures(work, caplog):
     labels = work / "D_a.csv"
     labels.write_text("object,i,j,label\nsquare,12,62,1\ncircle,50,0,0.75\n")
-    assert icrcage_main(["features", *SMALL, f"features.labels.files=[{labels}]"]) == 0
+    with caplog.at_level(logging.INFO, logger="icrcage.grasp2d"):
+        assert icrcage_main(["features", *SMALL, f"features.labels.files=[{labels}]"]) == 0
     import pandas as pd
 
     table = pd.read_parquet(work / "results" / "features" / "features.parquet")
@@ -58,8 +60,8 @@ def test_stage_writes_table_objects_datasets_and_figures(work, capsys):
     expected = {str(work / p) for files in output_files(section).values() for p in files}
     written = {str(p) for p in (work / "results").rglob("*") if p.is_file()}
     assert expected == written
-    err = capsys.readouterr().err
-    assert "features: square (1/3, known)" in err and "the thesis: 18863" in err
+    # progress and the D_S comparison are logged (stderr, through the CLI's logging set-up)
+    assert "features: square (1/3, known)" in caplog.text and "the thesis: 18863" in caplog.text
 
 
 def test_mlflow_run_with_params_sizes_and_figures(work, monkeypatch):

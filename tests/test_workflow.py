@@ -153,21 +153,7 @@ def test_cli_dispatch_in_process(monkeypatch, capsys):
 # ---- end to end ---------------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def quick_run(tmp_path_factory):
-    """The quick experiment, run once in a temporary copy of the workflow."""
-    work = tmp_path_factory.mktemp("workflow")
-    for name in WORKFLOW_FILES:
-        src = REPO / name
-        (shutil.copytree if src.is_dir() else shutil.copy2)(src, work / name)
-    cores = os.environ.get("ICRCAGE_TEST_CORES", "2")
-    res = snakemake("--cores", cores, "--config", "overrides=experiment=quick", cwd=work,
-                    timeout=1200)
-    logs = "\n".join(f"--- {p}\n{p.read_text()[-2000:]}"
-                     for p in sorted((work / "results" / "logs").rglob("*.log"))
-                     if res.returncode != 0)
-    assert res.returncode == 0, res.stdout[-4000:] + res.stderr[-8000:] + logs
-    return work, res
+# quick_run (tests/conftest.py): the quick experiment, run once per session in a temporary copy.
 
 
 @pytest.mark.workflow
@@ -261,6 +247,8 @@ def test_quick_rerun_triggers(quick_run):
         "icr": 9, "tables": 1, "all": 1}
     # the 2D feature stage only
     assert dry_run("experiment=quick features.theta_deg=15", cwd=work) == {"features": 1, "all": 1}
-    # ... and again when a polygon it reads changes (last: this leaves the copy out of date)
-    (work / "config" / "objects2d" / "square.yaml").touch()
+    # ... and again when a polygon it reads changes (its content: Snakemake compares checksums
+    # of newer inputs; last, as it leaves the copy out of date)
+    square = work / "config" / "objects2d" / "square.yaml"
+    square.write_text(square.read_text() + "# edited\n")
     assert dry_run("experiment=quick", cwd=work) == {"features": 1, "all": 1}
