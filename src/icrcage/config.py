@@ -22,8 +22,9 @@ from icrcage.errors import UserError
 
 #: The sections of the tree, one per stage.
 STAGES = ("mesh", "icr", "report", "tracking")
-#: Backends of the ICR engine (``icrcage icr --backend``).
-BACKENDS = ("reference", "cpu")
+#: Backends of the ICR engine (``icrcage icr --backend``); ``auto`` is ``cuda`` where a GPU is usable,
+#: else ``cpu`` (its summaries record the one that ran).
+BACKENDS = ("reference", "cpu", "cuda", "auto")
 #: Environment variable naming the config folder (the Snakefile sets it for its jobs).
 ENV_CONFIG_DIR = "ICRCAGE_CONFIG_DIR"
 
