@@ -106,9 +106,10 @@ def test_folders(tmp_path, caplog):
     with pytest.raises(UserError, match="no such folder of silhouette images"):
         silhouette_sources({"skimage": [], "folders": [{"path": str(tmp_path / "none")}]})
     with caplog.at_level(logging.WARNING, logger="icrcage.grasp2d"):
-        assert silhouette_sources({"skimage": [], "folders": [
-            {"path": str(tmp_path / "none"), "required": False}]}) == []
-    assert "skipped" in caplog.text
+        for _ in range(2):
+            assert silhouette_sources({"skimage": [], "folders": [
+                {"path": str(tmp_path / "none"), "required": False}]}) == []
+    assert caplog.text.count("skipped") == 1
     (tmp_path / "broken.png").write_bytes(b"not a png")
     with pytest.raises(UserError, match="broken.png: cannot read the image"):
         load_silhouettes({"skimage": [], "folders": [str(tmp_path)]})

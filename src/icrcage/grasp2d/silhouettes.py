@@ -36,6 +36,9 @@ from .objects import Object2D, check_polygon
 
 log = logging.getLogger("icrcage.grasp2d")
 
+#: Optional folders found missing (warned about once per process).
+_WARNED: set[str] = set()
+
 IMAGE_SUFFIXES = (".png", ".gif", ".bmp", ".jpg", ".jpeg", ".tif", ".tiff", ".pbm", ".pgm", ".ppm")
 
 DEFAULT_SILHOUETTES = {
@@ -263,7 +266,10 @@ def silhouette_sources(cfg: dict | None) -> list[tuple[str, str, object]]:
         if not folder.is_dir():
             if entry.get("required", True):
                 raise UserError(f"{folder}: no such folder of silhouette images")
-            log.warning("%s: no such folder; its silhouettes are skipped (required: false)", folder)
+            if str(folder) not in _WARNED:  # the Snakefile lists sources more than once
+                _WARNED.add(str(folder))
+                log.warning("%s: no such folder; its silhouettes are skipped (required: false)",
+                            folder)
             continue
         files = image_files(folder, first)
         if not files:
