@@ -18,7 +18,9 @@ min_version("9.0")
 
 # Jobs call the stage CLI `icrcage`: find it beside the Python that runs this workflow, so that
 # `.venv/bin/snakemake` works without an activated environment.
-os.environ["PATH"] = os.pathsep.join([str(Path(sys.executable).parent), os.environ.get("PATH", "")])
+os.environ.update(
+    PATH=os.pathsep.join([str(Path(sys.executable).parent), os.environ.get("PATH", "")])
+)
 
 # ---- configuration: composed once, from `--config overrides="key=value ..."` ----------------
 
