@@ -45,6 +45,9 @@ ENV_PARENT = "ICRCAGE_PARENT_RUN_ID"
 ENV_ENABLED = "ICRCAGE_TRACKING"
 #: MLflow's own variable; overrides ``tracking.uri``.
 ENV_URI = "MLFLOW_TRACKING_URI"
+#: Set by Slurm in a job; a stage run inside one is tagged ``slurm.job_id`` with it.
+ENV_SLURM_JOB = "SLURM_JOB_ID"
+TAG_SLURM_JOB = "slurm.job_id"
 #: where new experiments keep their artifacts (default: tracking.artifacts)
 ENV_ARTIFACTS = "ICRCAGE_MLFLOW_ARTIFACTS"
 
@@ -338,6 +341,8 @@ def stage_run(
     all_tags = {"icrcage.stage": stage, **{k: str(v) for k, v in (tags or {}).items()}}
     if parent:
         all_tags["mlflow.parentRunId"] = parent
+    if os.environ.get(ENV_SLURM_JOB):  # a cluster job: which one (the cluster's log, sacct, ...)
+        all_tags[TAG_SLURM_JOB] = os.environ[ENV_SLURM_JOB]
     run = _retry(c.create_run, experiment_id, run_name=run_name or stage, tags=all_tags)
     handle = StageRun(c, run.info.run_id)
     _log.debug("tracking: %s run %s (parent %s)", stage, handle.run_id, parent)

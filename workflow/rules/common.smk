@@ -7,6 +7,7 @@ from pathlib import Path
 
 from snakemake.utils import min_version
 
+from icrcage import cluster
 from icrcage import config as icfg
 from icrcage import tracking
 from icrcage.errors import UserError
@@ -36,6 +37,19 @@ FEATURES = icfg.stage(CFG, "features")
 
 # Stage CLIs that compose the tree themselves read this same folder.
 os.environ.update({icfg.ENV_CONFIG_DIR: str(CONFIG_DIR)})
+
+# Jobs that run elsewhere (a Slurm job, a cloud executor) get the tracking URI and the parent run
+# id of this invocation through `envvars`. Declared variables must exist when the Snakefile is
+# read, so the main process sets them now; onstart fills in the parent run id.
+if workflow.is_main_process:
+    os.environ.setdefault(tracking.ENV_URI, tracking.tracking_uri(TRACKING))
+    os.environ.setdefault(tracking.ENV_PARENT, "")
+
+
+envvars:
+    tracking.ENV_URI,
+    tracking.ENV_PARENT,
+
 
 MESH_OBJECTS = object_names(MESH)
 ICR_OBJECTS = list(ICR["objects"] or MESH_OBJECTS)
@@ -127,6 +141,21 @@ def icr_job_threads(variant):
     return icr_threads(variant)
 
 
+def icr_mem_mb(wildcards, input):
+    """Memory (MB) of an ICR job, from its mesh's triangle count (deferred until the mesh exists)."""
+    return cluster.icr_mem_mb(cluster.ply_faces(input.mesh))
+
+
+def icr_gpu(wildcards):
+    """GPUs of an ICR job: one for a cuda-* variant (the plugin's `gpu` resource), else none."""
+    return int(cluster.is_gpu_variant(wildcards.variant))
+
+
+def icr_gpu_model(wildcards):
+    """The GPU model a cuda-* variant asks for ($ICRCAGE_GPU_MODEL; empty: any GPU)."""
+    return cluster.gpu_model() if cluster.is_gpu_variant(wildcards.variant) else ""
+
+
 def icr_repeats(variant):
     """Timed variants run icr.timing.repeats times (median kept); the others once."""
     return ICR["timing"]["repeats"] if variant in ICR["timing"]["backends"] else 1
@@ -166,6 +195,9 @@ onstart:
     # Main process only, before any job: creates the database and the experiment once, so
     # concurrent jobs never race on schema creation; jobs inherit the exported variables.
     if workflow.is_main_process:
+        if workflow.executor_plugin is not None and workflow.executor_plugin.name == "slurm":
+            # one clear line for a Slurm that is missing or a partition that does not exist
+            cluster.slurm_preflight(cluster.job_partitions(workflow.dag.needrun_jobs()))
         uri = tracking.tracking_uri(TRACKING)
         run_id = tracking.start_parent_run(
             TRACKING,

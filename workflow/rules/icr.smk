@@ -14,6 +14,10 @@ rule icr:
         repeats=lambda wildcards: icr_repeats(wildcards.variant),
         out=lambda wildcards, output: folder_of(output.summary),
     threads: lambda wildcards: icr_job_threads(wildcards.variant)
+    resources:
+        mem_mb=icr_mem_mb,
+        gpu=icr_gpu,
+        gpu_model=icr_gpu_model,
     conda:
         "../envs/icrcage.yaml"
     shell:

@@ -1,3 +1,8 @@
+# The tables only read small JSON files: on a cluster they run on the submit host, not as jobs.
+localrules:
+    tables,
+
+
 rule tables:
     input:
         summaries=icr_summaries(),
