@@ -13,13 +13,14 @@ CORES ?= all
 SNAKEMAKE_ARGS ?=
 PYTEST_ARGS ?=
 
-.PHONY: help venv run quick test lint bench lock check-lock gpu
+.PHONY: help venv run quick test lint bench lock check-lock gpu slurm-test
 
 help:
 	@echo "make run     set up .venv if needed, then run the whole pipeline (snakemake --cores $(CORES))"
 	@echo "make test    set up .venv if needed, then run the test suite (pytest -q)"
 	@echo "make quick   the pipeline with the small 'quick' experiment"
 	@echo "make lint    snakemake --lint"
+	@echo "make slurm-test  tests/test_slurm.py on a local single-node Slurm (root; scripts/slurm-local.sh)"
 	@echo "make bench   benchmarks/icr_backends.py"
 	@echo "make venv    only set up .venv from environment.lock"
 	@echo "make lock    regenerate environment.lock from pyproject.toml (uv)"
@@ -39,6 +40,10 @@ test: venv
 
 lint: venv
 	$(SMK) --lint
+
+# the quick experiment through a Slurm started on this machine (root + apt), then taken down
+slurm-test: venv
+	$(PY) -m pytest -q -m slurm tests/test_slurm.py $(PYTEST_ARGS)
 
 bench: venv
 	$(PY) benchmarks/icr_backends.py
