@@ -8,6 +8,10 @@ first. Writes ``results/benchmarks/icr_backends.{csv,md,json}``.
     python benchmarks/icr_backends.py                       # all ~20k meshes at theta = 20
     python benchmarks/icr_backends.py --objects banana sphere --thetas 10 20
     python benchmarks/icr_backends.py --large 100000        # + one 100k-triangle mesh, cpu-t2 only
+    python benchmarks/icr_backends.py --variants cpu-t16 cuda-t1 --baseline cpu-t16   # GPU machine
+
+Every variant's result (levels, best ICR, per-element map) is compared with the first variant's:
+``agree`` is False, and the script exits with status 1, when any differs.
 """
 
 from __future__ import annotations
@@ -50,12 +54,12 @@ def mesh_path(name: str, mesh_dir: Path, target: int | None = None) -> Path:
     return path
 
 
-def time_variant(el, theta: float, variant: str, repeats: int) -> tuple[list[float], dict]:
+def time_variant(el, theta: float, variant: str, repeats: int) -> tuple[list[dict], dict]:
     backend, threads = variant.rsplit("-t", 1)
     times, result = [], None
     for _ in range(repeats):
         res = run_icr(el, theta, backend=backend, threads=int(threads))
-        times.append(res.timing_s["total"])
+        times.append(res.timing_s)
         if result is None:
             result = res
         elif res.levels != result.levels or res.best != result.best:
@@ -63,13 +67,25 @@ def time_variant(el, theta: float, variant: str, repeats: int) -> tuple[list[flo
     return times, result
 
 
-def machine() -> str:
+def same_result(a, b) -> bool:
+    """Two runs found the same ICRs (everything but timings and the back-end's name)."""
+    return (a.levels == b.levels and a.best == b.best and a.saturated == b.saturated
+            and bool((a.element_q == b.element_q).all()))
+
+
+def machine(variants=()) -> str:
     try:
         cpu = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo")
                    if line.startswith("model name"))
     except (OSError, StopIteration):
         cpu = platform.processor()
-    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
+    text = f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
+    if any(v.startswith(("cuda-", "auto-")) for v in variants):
+        from icrcage.icr import cuda
+
+        if cuda.unavailable_reason() is None:
+            text += f", GPU {cuda.device().name}"
+    return text
 
 
 def main(argv=None) -> int:
@@ -82,6 +98,8 @@ def main(argv=None) -> int:
     p.add_argument("--out", type=Path, default=Path("results/benchmarks"))
     p.add_argument("--large", type=int, default=None,
                    help="also run cpu-t2 once on banana remeshed to this many triangles")
+    p.add_argument("--baseline", default="reference-t1",
+                   help="speed-ups are against this variant, when it is among --variants")
     args = p.parse_args(argv)
     if args.repeats < 3:
         p.error("--repeats must be at least 3 (medians of fewer runs are noise)")
@@ -95,25 +113,32 @@ def main(argv=None) -> int:
         vertices, faces = load_mesh(mesh_path(name, args.meshes))
         el = from_mesh(vertices, faces)
         for theta in args.thetas:
-            row = {"object": name, "triangles": el.n, "theta_deg": theta}
+            row = {"object": name, "triangles": el.n, "theta_deg": theta, "agree": True}
+            first = None
             for variant in args.variants:
                 times, res = time_variant(el, theta, variant, args.repeats)
-                row[f"{variant}_ms"] = 1000 * statistics.median(times)
-                row[f"{variant}_runs_ms"] = [round(1000 * t, 2) for t in times]
+                row[f"{variant}_ms"] = 1000 * statistics.median(t["total"] for t in times)
+                row[f"{variant}_s0_ms"] = 1000 * statistics.median(t["s0"] for t in times)
+                row[f"{variant}_runs_ms"] = [round(1000 * t["total"], 2) for t in times]
+                first = first or res
+                row["agree"] = row["agree"] and same_result(first, res)
                 row["best_h"], row["best_n1"], row["best_n2"] = (
                     res.best["h"], res.best["n1"], res.best["n2"]) if res.best else (None,) * 3
                 row["levels"] = len(res.levels)
                 row["h0_pairs"] = res.levels[0]["pairs"] if res.levels else 0
-            if "reference-t1" in args.variants:
+            if args.baseline in args.variants:
                 for variant in args.variants:
-                    if variant != "reference-t1":
-                        row[f"speedup_{variant}"] = row["reference-t1_ms"] / row[f"{variant}_ms"]
+                    if variant != args.baseline:
+                        row[f"speedup_{variant}"] = (row[f"{args.baseline}_ms"]
+                                                     / row[f"{variant}_ms"])
             print(json.dumps({k: v for k, v in row.items() if not k.endswith("runs_ms")}),
                   flush=True)
             rows.append(row)
     table = pd.DataFrame(rows)
-    summary = {"machine": machine(), "command": " ".join([sys.executable, *sys.argv]),
-               "repeats": args.repeats, "date": time.strftime("%Y-%m-%d %H:%M:%S")}
+    summary = {"machine": machine(args.variants), "command": " ".join([sys.executable, *sys.argv]),
+               "repeats": args.repeats, "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+               "baseline": args.baseline if args.baseline in args.variants else None,
+               "all_agree": bool(table["agree"].all())}
     try:
         summary["commit"] = subprocess.run(["git", "rev-parse", "--short", "HEAD"],
                                            capture_output=True, text=True).stdout.strip()
@@ -139,6 +164,9 @@ def main(argv=None) -> int:
         {"summary": summary, "rows": rows}, indent=2, default=float) + "\n")
     print(shown.to_markdown(index=False, floatfmt=".2f"))
     print(json.dumps(summary, indent=2, default=float))
+    if not summary["all_agree"]:
+        print("error: the variants disagree (see the agree column)", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -423,6 +423,7 @@ def test_cuda_and_auto_are_backends_everywhere():
     assert {"cuda", "auto"} <= set(BACKENDS) and {"cuda", "auto"} <= set(icfg.BACKENDS)
     assert icfg.parse_variant("cuda-t1") == ("cuda", 1)
     assert icfg.parse_variant("auto-t2") == ("auto", 2)
+    pytest.importorskip("hydra", reason="composing the config tree needs hydra-core")
     cfg = icfg.compose(["icr.backend=auto", "icr.timing.backends=[reference-t1,cpu-t2,cuda-t1]"])
     assert icfg.icr_variants(cfg["icr"]) == ["auto-t2", "reference-t1", "cpu-t2", "cuda-t1"]
 

@@ -186,7 +186,7 @@ extern "C" __global__ void grow_rows(long long n, const long long *__restrict__ 
         const long long sh = size_h[idx];
         size_h[idx] = 0;
         if (row_key[idx] >= 0 && size_next[idx] != sh)
-            stats[5] = 1ull;  // every writer writes the same value
+            atomicMax(&stats[5], 1ull);
         if (ij != ICR_NONE) {
             if ((unsigned long long)idx == (ij >> 32))
                 stats[3] = (unsigned long long)sh;
