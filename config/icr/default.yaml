@@ -1,9 +1,9 @@
 # ICR stage: results/icr/<object>/theta<theta>/<variant>/{summary.json,element_q.npz,best_icr.ply}.
 thetas: [10, 15, 20]        # friction-cone half angles in degrees, each in (0, 90); one folder each
-backend: cpu                # main variant's backend (reference | cpu); figures use the main variant
+backend: cpu                # main variant's backend (reference | cpu | cuda | auto); figures use the main variant
 threads: 2                  # main variant's threads (>= 1); the main variant is "<backend>-t<threads>"
 objects: null               # objects to run; null = every object of the mesh section
 timing:
-  backends: [reference-t1, cpu-t1, cpu-t2]  # variants "<backend>-t<threads>" timed for the tables
+  backends: [reference-t1, cpu-t1, cpu-t2]  # variants "<backend>-t<threads>" timed for the tables (+ cuda-t1: the cuda column)
   repeats: 3                # runs per variant; summary.json keeps the median times
 figure_theta: 20            # theta of figures 8 and 9; one of `thetas`
