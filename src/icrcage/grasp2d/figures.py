@@ -178,6 +178,7 @@ def mobility_figure(objects: dict, section: dict, path: Path, dpi: int = 100) ->
         ax.set_title(f"{title}, grasp ({a}, {b})\nblocked by 2: {inter}, by 1: {union - inter}, "
                      f"free: {nd - union}; f_lm = {f_lm:.3f}", fontsize=8)
     fig.tight_layout()
+    fig.subplots_adjust(top=0.88)  # equal-aspect panels: tight_layout leaves two-line titles cut
     return _save(fig, path, dpi)
 
 
