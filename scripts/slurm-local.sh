@@ -15,7 +15,7 @@
 # "local").
 #
 # Exit status: 0 ok; 2 not root; 3 the packages cannot be installed (apt-get missing or failing);
-# 1 anything else. Errors are one line on stderr, prefixed "slurm-local:".
+# 4 this machine has a Slurm of its own (a config or daemons not from this script); 1 anything else. Errors are one line on stderr, prefixed "slurm-local:".
 set -uo pipefail
 
 STATE=${ICRCAGE_SLURM_DIR:-/var/tmp/icrcage-slurm}
@@ -100,7 +100,7 @@ start_munge() {
 
 write_conf() {
     if [[ -e $CONF ]] && ! grep -qF "$MARKER" "$CONF"; then
-        die 1 "$CONF exists and was not written by this script; not touching it"
+        die 4 "$CONF exists and was not written by this script; not touching it"
     fi
     local node host mem cpus
     node=$(slurmd -C 2>/dev/null | head -1)
@@ -125,8 +125,8 @@ SchedulerType=sched/backfill
 SelectType=select/cons_tres
 SelectTypeParameters=CR_Core_Memory
 DefMemPerCPU=1000
-# no accounting: finished jobs stay visible to squeue this long (the executor polls squeue)
-MinJobAge=600
+# no accounting: finished jobs stay visible to squeue for an hour (the executor polls squeue)
+MinJobAge=3600
 ReturnToService=2
 SlurmctldPort=6817
 SlurmdPort=6818
@@ -156,7 +156,7 @@ up() {
     fi
     if pgrep -x slurmctld >/dev/null || pgrep -x slurmd >/dev/null; then
         alive "$STATE/slurmctld.pid" slurmctld || alive "$STATE/slurmd.pid" slurmd \
-            || die 1 "a slurmctld or slurmd not started by this script is running; stop it first"
+            || die 4 "a slurmctld or slurmd not started by this script is running; stop it first"
         stop_daemons
     fi
     start_munge

@@ -2,11 +2,26 @@
 
 Without this, CLI tests run from the project root would add runs to the user's
 ``results/mlflow.db`` (or to a server named by their ``MLFLOW_TRACKING_URI``).
+
+``quick_run``: the quick experiment, run once per session with the local executor in a temporary
+copy of the workflow; tests/test_workflow.py checks its outputs, tests/test_slurm.py compares the
+same run through Slurm with it.
 """
 
 import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+WORKFLOW_FILES = ("Snakefile", "config", "workflow", "profiles")
+#: variables of the calling shell that must not leak into a workflow run
+_RUN_ENV_DROP = ("MLFLOW_TRACKING_URI", "ICRCAGE_PARENT_RUN_ID", "ICRCAGE_TRACKING",
+                 "ICRCAGE_MLFLOW_ARTIFACTS", "ICRCAGE_CONFIG_DIR", "SNAKEMAKE_PROFILE")
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -23,3 +38,42 @@ def private_tracking_store(tmp_path_factory):
             os.environ.pop(key, None)
         else:
             os.environ[key] = value
+
+
+def copy_workflow(work: Path) -> Path:
+    """Copy the Snakefile, config/, workflow/ and profiles/ into ``work`` (created if needed)."""
+    work.mkdir(parents=True, exist_ok=True)
+    for name in WORKFLOW_FILES:
+        src = REPO / name
+        (shutil.copytree if src.is_dir() else shutil.copy2)(src, work / name)
+    return work
+
+
+def workflow_env(**extra: str) -> dict[str, str]:
+    """The environment of a workflow run: no tracking variables of the caller, this venv first."""
+    env = {k: v for k, v in os.environ.items() if k not in _RUN_ENV_DROP}
+    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
+    env.update(extra)
+    return env
+
+
+@pytest.fixture(scope="session")
+def quick_run(tmp_path_factory):
+    """The quick experiment, run once in a temporary copy of the workflow (local executor).
+
+    Returns ``(work, res)``; ``res.elapsed_s`` is its wall time.
+    """
+    work = copy_workflow(tmp_path_factory.mktemp("workflow"))
+    cores = os.environ.get("ICRCAGE_TEST_CORES", "2")
+    t0 = time.monotonic()
+    res = subprocess.run(
+        [sys.executable, "-m", "snakemake", "--cores", cores, "--config",
+         "overrides=experiment=quick"],
+        cwd=work, env=workflow_env(), capture_output=True, text=True, timeout=1200)
+    res.elapsed_s = time.monotonic() - t0
+    logs = "\n".join(f"--- {p}\n{p.read_text()[-2000:]}"
+                     for p in sorted((work / "results" / "logs").rglob("*.log"))
+                     if res.returncode != 0)
+    assert res.returncode == 0, res.stdout[-4000:] + res.stderr[-8000:] + logs
+    print(f"\nquick experiment, local executor, {cores} cores: {res.elapsed_s:.0f} s")
+    return work, res

@@ -153,21 +153,7 @@ def test_cli_dispatch_in_process(monkeypatch, capsys):
 # ---- end to end ---------------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def quick_run(tmp_path_factory):
-    """The quick experiment, run once in a temporary copy of the workflow."""
-    work = tmp_path_factory.mktemp("workflow")
-    for name in WORKFLOW_FILES:
-        src = REPO / name
-        (shutil.copytree if src.is_dir() else shutil.copy2)(src, work / name)
-    cores = os.environ.get("ICRCAGE_TEST_CORES", "2")
-    res = snakemake("--cores", cores, "--config", "overrides=experiment=quick", cwd=work,
-                    timeout=1200)
-    logs = "\n".join(f"--- {p}\n{p.read_text()[-2000:]}"
-                     for p in sorted((work / "results" / "logs").rglob("*.log"))
-                     if res.returncode != 0)
-    assert res.returncode == 0, res.stdout[-4000:] + res.stderr[-8000:] + logs
-    return work, res
+# quick_run (tests/conftest.py): the quick experiment, run once per session in a temporary copy.
 
 
 @pytest.mark.workflow
