@@ -255,9 +255,10 @@ def slurm_run(slurm, tmp_path_factory):
 
 
 @pytest.mark.slurm
-def test_slurm_tables_equal_local(slurm_run, quick_run):
+def test_slurm_tables_equal_local(slurm_run, request):
     slurm_work, slurm_res = slurm_run
-    local_work, local_res = quick_run
+    # the local run only once Slurm is there (a session fixture named here would run first)
+    local_work, local_res = request.getfixturevalue("quick_run")
     for n in (1, 2):
         name = f"results/tables/table{n}.csv"
         got, want = read_table(slurm_work / name), read_table(local_work / name)
