@@ -24,7 +24,7 @@ def shared_dir(tmp_path_factory):
 @pytest.fixture
 def store(request, shared_dir, monkeypatch):
     """A tracking section in the shared folder, one experiment per test; environment cleared."""
-    for var in (tracking.ENV_URI, tracking.ENV_PARENT, tracking.ENV_ENABLED):
+    for var in (tracking.ENV_URI, tracking.ENV_PARENT, tracking.ENV_ENABLED, tracking.ENV_ARTIFACTS):
         monkeypatch.delenv(var, raising=False)
     monkeypatch.chdir(shared_dir)
     return {
