@@ -167,10 +167,10 @@ def test_transpose_kernel_matches_numpy():
     packed = np.packbits(np.pad(dense, ((0, 0), (0, 64 * w - n))), axis=1, bitorder="little")
     matrix = packed.view(np.uint64).copy()
     lo, hi = np.zeros(n, np.int64), np.zeros(n, np.int64)
-    _kernels.row_ranges(matrix, lo, hi)
+    _kernels.row_ranges(matrix, lo, hi, 2)
     out = np.zeros_like(matrix)
     out_lo, out_hi = np.zeros(n, np.int64), np.zeros(n, np.int64)
-    _kernels.transpose_bits(matrix, lo, hi, out, out_lo, out_hi)
+    _kernels.transpose_bits(matrix, lo, hi, out, out_lo, out_hi, 2)
     back = np.unpackbits(out.view(np.uint8), axis=1, bitorder="little")[:, :n].astype(bool)
     assert np.array_equal(back, dense.T)
 

@@ -238,7 +238,7 @@ def reference_update_a(a_ptr, a_word, a_bits, adj_ptr, adj_idx, w):
 @njit(parallel=True, cache=True)
 def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
                     blk_centre, blk_radius, blk_axis, blk_cos_pair, blk_cos_dir, blk_sin_dir,
-                    cos_dir, sin_dir, cos_pair):
+                    cos_dir, sin_dir, cos_pair, nthreads):
     """Upper triangle (j > i) of S^0 in the engine's element order, pruned block by block.
 
     A block is the 64 elements of one word. Element ``a`` and block ``Y`` are skipped only when no
@@ -274,50 +274,51 @@ def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
     d = points.shape[2]
     w = (n + 63) >> 6
     out = np.zeros((n, w), np.uint64)
-    for a in prange(n):
-        if degenerate[a]:
-            continue
-        for blk in range(a >> 6, w):
-            dot_n = 0.0
-            for c in range(d):
-                dot_n -= normals[a, c] * blk_axis[blk, c]
-            if dot_n < blk_cos_pair[blk]:
+    for t in prange(nthreads):
+        for a in range(t, n, nthreads):
+            if degenerate[a]:
                 continue
-            dist2 = 0.0
-            dot_a = 0.0
-            dot_y = 0.0
-            for c in range(d):
-                dc = blk_centre[blk, c] - centres[a, c]
-                dist2 += dc * dc
-                dot_a += dc * normals[a, c]
-                dot_y += dc * blk_axis[blk, c]
-            dist = np.sqrt(dist2)
-            reach = radii[a] + blk_radius[blk]
-            if dist > reach * (1.0 + 1e-9):
-                sin_d = reach / dist
-                cos_d = np.sqrt(1.0 - sin_d * sin_d)
-                if abs(dot_a) < (cos_dir * cos_d - sin_dir * sin_d) * dist:
-                    continue
-                if blk_cos_dir[blk] > -1.5:
-                    lim = blk_cos_dir[blk] * cos_d - blk_sin_dir[blk] * sin_d
-                    if abs(dot_y) < lim * dist:
-                        continue
-            start = blk << 6
-            if start <= a:
-                start = a + 1
-            stop = min(n, (blk + 1) << 6)
-            word = ZERO
-            for b in range(start, stop):
-                if degenerate[b]:
-                    continue
-                dn = 0.0
+            for blk in range(a >> 6, w):
+                dot_n = 0.0
                 for c in range(d):
-                    dn -= normals[a, c] * normals[b, c]
-                if dn < cos_pair:
+                    dot_n -= normals[a, c] * blk_axis[blk, c]
+                if dot_n < blk_cos_pair[blk]:
                     continue
-                if fc_elements(points, normals, a, b, cos2):
-                    word |= U1 << np.uint64(b & 63)
-            out[a, blk] = word
+                dist2 = 0.0
+                dot_a = 0.0
+                dot_y = 0.0
+                for c in range(d):
+                    dc = blk_centre[blk, c] - centres[a, c]
+                    dist2 += dc * dc
+                    dot_a += dc * normals[a, c]
+                    dot_y += dc * blk_axis[blk, c]
+                dist = np.sqrt(dist2)
+                reach = radii[a] + blk_radius[blk]
+                if dist > reach * (1.0 + 1e-9):
+                    sin_d = reach / dist
+                    cos_d = np.sqrt(1.0 - sin_d * sin_d)
+                    if abs(dot_a) < (cos_dir * cos_d - sin_dir * sin_d) * dist:
+                        continue
+                    if blk_cos_dir[blk] > -1.5:
+                        lim = blk_cos_dir[blk] * cos_d - blk_sin_dir[blk] * sin_d
+                        if abs(dot_y) < lim * dist:
+                            continue
+                start = blk << 6
+                if start <= a:
+                    start = a + 1
+                stop = min(n, (blk + 1) << 6)
+                word = ZERO
+                for b in range(start, stop):
+                    if degenerate[b]:
+                        continue
+                    dn = 0.0
+                    for c in range(d):
+                        dn -= normals[a, c] * normals[b, c]
+                    if dn < cos_pair:
+                        continue
+                    if fc_elements(points, normals, a, b, cos2):
+                        word |= U1 << np.uint64(b & 63)
+                out[a, blk] = word
     return out
 
 
@@ -338,7 +339,7 @@ def _transpose64(x):
 
 
 @njit(parallel=True, cache=True)
-def transpose_bits(src, lo, hi, dst, dst_lo, dst_hi):
+def transpose_bits(src, lo, hi, dst, dst_lo, dst_hi, nthreads):
     """``dst = src^T`` for square bit matrices (n rows, w words, n <= 64 w).
 
     ``lo`` / ``hi`` bound the non-zero words of each source row, so empty tiles are skipped;
@@ -346,103 +347,108 @@ def transpose_bits(src, lo, hi, dst, dst_lo, dst_hi):
     the new content, per block of 64 rows (words outside them are zero).
     """
     n, w = src.shape
-    for r in prange(n):
-        for k in range(dst_lo[r], dst_hi[r]):
-            dst[r, k] = ZERO
+    for t in prange(nthreads):
+        for r in range(t, n, nthreads):
+            for k in range(dst_lo[r], dst_hi[r]):
+                dst[r, k] = ZERO
     tile_used = np.zeros((w, w), np.bool_)
-    for xb in prange(w):
-        block = np.empty(64, np.uint64)
-        # Source block-row xb becomes word xb of every destination row: threads write
-        # different words, never the same one.
-        s0 = xb << 6
-        s1 = min(n, s0 + 64)
-        first = w
-        last = 0
-        for r in range(s0, s1):
-            if hi[r] > lo[r]:
-                if lo[r] < first:
-                    first = lo[r]
-                if hi[r] > last:
-                    last = hi[r]
-        for yb in range(first, last):
-            nonzero = False
-            for r in range(64):
-                rr = s0 + r
-                word = ZERO
-                if rr < s1 and lo[rr] <= yb < hi[rr]:
-                    word = src[rr, yb]
-                block[r] = word
-                if word != ZERO:
-                    nonzero = True
-            if not nonzero:
-                continue
-            _transpose64(block)
-            r0 = yb << 6
-            r1 = min(n, r0 + 64)
-            for r in range(r0, r1):
-                dst[r, xb] = block[r - r0]
-            tile_used[yb, xb] = True
-    for yb in prange(w):
-        first = 0
-        last = 0
-        for xb in range(w):
-            if tile_used[yb, xb]:
-                if last == 0:
-                    first = xb
-                last = xb + 1
-        for r in range(yb << 6, min(n, (yb + 1) << 6)):
-            dst_lo[r] = first
-            dst_hi[r] = last
+    for t in prange(nthreads):
+        for xb in range(t, w, nthreads):
+            block = np.empty(64, np.uint64)
+            # Source block-row xb becomes word xb of every destination row: threads write
+            # different words, never the same one.
+            s0 = xb << 6
+            s1 = min(n, s0 + 64)
+            first = w
+            last = 0
+            for r in range(s0, s1):
+                if hi[r] > lo[r]:
+                    if lo[r] < first:
+                        first = lo[r]
+                    if hi[r] > last:
+                        last = hi[r]
+            for yb in range(first, last):
+                nonzero = False
+                for r in range(64):
+                    rr = s0 + r
+                    word = ZERO
+                    if rr < s1 and lo[rr] <= yb < hi[rr]:
+                        word = src[rr, yb]
+                    block[r] = word
+                    if word != ZERO:
+                        nonzero = True
+                if not nonzero:
+                    continue
+                _transpose64(block)
+                r0 = yb << 6
+                r1 = min(n, r0 + 64)
+                for r in range(r0, r1):
+                    dst[r, xb] = block[r - r0]
+                tile_used[yb, xb] = True
+    for t in prange(nthreads):
+        for yb in range(t, w, nthreads):
+            first = 0
+            last = 0
+            for xb in range(w):
+                if tile_used[yb, xb]:
+                    if last == 0:
+                        first = xb
+                    last = xb + 1
+            for r in range(yb << 6, min(n, (yb + 1) << 6)):
+                dst_lo[r] = first
+                dst_hi[r] = last
 
 
 @njit(parallel=True, cache=True)
-def erode_rows(src, lo, hi, adj_ptr, adj_idx, dst, dst_lo, dst_hi):
+def erode_rows(src, lo, hi, adj_ptr, adj_idx, dst, dst_lo, dst_hi, nthreads):
     """``dst_i = src_i & AND of src_j`` over the neighbours j of i, with the non-zero word ranges.
 
     The neighbourhood includes ``i``: one erosion step by the closed 1-ring along the rows.
     ``dst_lo`` / ``dst_hi`` bound the old content of ``dst`` on entry and the new one on return.
     """
     n, w = src.shape
-    for i in prange(n):
-        a = lo[i]
-        b = hi[i]
-        for q in range(adj_ptr[i], adj_ptr[i + 1]):
-            j = adj_idx[q]
-            if lo[j] > a:
-                a = lo[j]
-            if hi[j] < b:
-                b = hi[j]
-        for k in range(dst_lo[i], dst_hi[i]):
-            dst[i, k] = ZERO
-        new_lo = 0
-        new_hi = 0
-        for k in range(a, b):
-            word = src[i, k]
+    for t in prange(nthreads):
+        for i in range(t, n, nthreads):
+            a = lo[i]
+            b = hi[i]
             for q in range(adj_ptr[i], adj_ptr[i + 1]):
-                word &= src[adj_idx[q], k]
-            dst[i, k] = word
-            if word != ZERO:
-                if new_hi == 0:
-                    new_lo = k
-                new_hi = k + 1
-        dst_lo[i] = new_lo
-        dst_hi[i] = new_hi
+                j = adj_idx[q]
+                if lo[j] > a:
+                    a = lo[j]
+                if hi[j] < b:
+                    b = hi[j]
+            for k in range(dst_lo[i], dst_hi[i]):
+                dst[i, k] = ZERO
+            new_lo = 0
+            new_hi = 0
+            for k in range(a, b):
+                word = src[i, k]
+                for q in range(adj_ptr[i], adj_ptr[i + 1]):
+                    word &= src[adj_idx[q], k]
+                dst[i, k] = word
+                if word != ZERO:
+                    if new_hi == 0:
+                        new_lo = k
+                    new_hi = k + 1
+            dst_lo[i] = new_lo
+            dst_hi[i] = new_hi
 
 
 @njit(parallel=True, cache=True)
-def row_ranges(matrix, lo, hi):
+def row_ranges(matrix, lo, hi, nthreads):
     """Bounds ``[lo_i, hi_i)`` of the non-zero words of each row (0, 0 for an empty row)."""
     n, w = matrix.shape
-    for i in prange(n):
-        a = 0
-        b = 0
-        for k in range(w):
-            if matrix[i, k] != ZERO:
-                if b == 0:
-                    a = k
-                b = k + 1
-        lo[i] = a
-        hi[i] = b
+    for t in prange(nthreads):
+        for i in range(t, n, nthreads):
+            a = 0
+            b = 0
+            for k in range(w):
+                if matrix[i, k] != ZERO:
+                    if b == 0:
+                        a = k
+                    b = k + 1
+            lo[i] = a
+            hi[i] = b
 
 
 @njit(parallel=True, cache=True)
@@ -492,7 +498,8 @@ def ball_sizes(active, h, adj_ptr, adj_idx, size_h, size_next, nthreads):
 
 
 @njit(parallel=True, cache=True)
-def scan_pairs(pairs, lo, hi, size, order, element_key, row_count, row_key, row_i, row_j):
+def scan_pairs(pairs, lo, hi, size, order, element_key, row_count, row_key, row_i, row_j,
+               nthreads):
     """Per row: number of partners, best partner by (3Q desc, original i asc, original j asc).
 
     ``order`` maps the engine's element order back to the caller's indices, so that ties are broken
@@ -503,47 +510,48 @@ def scan_pairs(pairs, lo, hi, size, order, element_key, row_count, row_key, row_
     the lowest (i, j) pair): one comparison per partner instead of a quality per partner.
     """
     n = pairs.shape[0]
-    for a in prange(n):
-        count = 0
-        best_n = -1
-        best_o = -1
-        for k in range(lo[a], hi[a]):
-            word = pairs[a, k]
-            if word == ZERO:
+    for t in prange(nthreads):
+        for a in range(t, n, nthreads):
+            count = 0
+            best_n = -1
+            best_o = -1
+            for k in range(lo[a], hi[a]):
+                word = pairs[a, k]
+                if word == ZERO:
+                    continue
+                count += _popcount(word)
+                base = k << 6
+                while word != ZERO:
+                    b = base + _ctz(word)
+                    word &= word - U1
+                    nb = size[b]
+                    if nb > best_n or (nb == best_n and order[b] < best_o):
+                        best_n = nb
+                        best_o = order[b]
+            row_count[a] = count
+            if count == 0:
+                row_key[a] = -1
+                row_i[a] = -1
+                row_j[a] = -1
                 continue
-            count += _popcount(word)
-            base = k << 6
-            while word != ZERO:
-                b = base + _ctz(word)
-                word &= word - U1
-                nb = size[b]
-                if nb > best_n or (nb == best_n and order[b] < best_o):
-                    best_n = nb
-                    best_o = order[b]
-        row_count[a] = count
-        if count == 0:
-            row_key[a] = -1
-            row_i[a] = -1
-            row_j[a] = -1
-            continue
-        oa = order[a]
-        key = quality_key(size[a], best_n)
-        row_key[a] = key
-        row_i[a] = min(oa, best_o)
-        row_j[a] = max(oa, best_o)
-        if key > element_key[oa]:
-            element_key[oa] = key
-
-
-#: Rows handed to a thread at a time. Dynamic scheduling keeps both cores busy when rows differ in
-#: work or when another process takes a core for a while; static halves would wait for the slower.
-PARALLEL_CHUNK = 16
+            oa = order[a]
+            key = quality_key(size[a], best_n)
+            row_key[a] = key
+            row_i[a] = min(oa, best_o)
+            row_j[a] = max(oa, best_o)
+            if key > element_key[oa]:
+                element_key[oa] = key
 
 
 def set_threads(threads: int) -> int:
-    """Set numba's thread count (and dynamic chunking); returns the number in use."""
+    """Set numba's thread count; returns the number in use.
+
+    The row kernels split their rows themselves, thread t taking rows t, t + T, t + 2T, ...: the
+    work per row falls along the upper triangle of S^0 and varies along the Morton order, and an
+    interleaved share balances it where prange's contiguous halves do not (measured: the S^0 kernel
+    gained nothing from a second thread with contiguous or chunked shares).
+    """
     numba.set_num_threads(int(threads))
-    numba.set_parallel_chunksize(PARALLEL_CHUNK)
     return numba.get_num_threads()
 
 

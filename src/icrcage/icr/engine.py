@@ -332,8 +332,6 @@ PRUNE_MARGIN = 1e-6
 
 
 def _run_cpu(el: Elements, theta_deg, cos2, threads, limit, found=None):
-    import numba
-
     from . import _kernels as k
 
     t0 = time.perf_counter()
@@ -350,14 +348,14 @@ def _run_cpu(el: Elements, theta_deg, cos2, threads, limit, found=None):
     cos_pair = math.cos(2.0 * theta) if 2.0 * theta < math.pi else -2.0
     upper = k.s0_upper_pruned(points, normals, degenerate, centres, radii, cos2, b_centre, b_radius,
                               b_axis, b_cos_pair, b_cos_dir, b_sin_dir, math.cos(theta),
-                              math.sin(theta), cos_pair)
+                              math.sin(theta), cos_pair, threads)
     lo, hi = np.zeros(n, np.int64), np.zeros(n, np.int64)
     s_lo, s_hi = np.zeros(n, np.int64), np.zeros(n, np.int64)
-    k.row_ranges(upper, s_lo, s_hi)
+    k.row_ranges(upper, s_lo, s_hi, threads)
     pairs = np.zeros_like(upper)
-    k.transpose_bits(upper, s_lo, s_hi, pairs, lo, hi)
+    k.transpose_bits(upper, s_lo, s_hi, pairs, lo, hi, threads)
     np.bitwise_or(pairs, upper, out=pairs)
-    k.row_ranges(pairs, lo, hi)
+    k.row_ranges(pairs, lo, hi, threads)
     scratch = upper  # reused as the second buffer of the erosion; s_lo, s_hi bound its content
     t_s0 = time.perf_counter() - t0
 
@@ -370,9 +368,9 @@ def _run_cpu(el: Elements, theta_deg, cos2, threads, limit, found=None):
     levels, saturated, h = [], False, 0
     while h < limit:
         active = hi > lo
-        with numba.parallel_chunksize(0):  # one static share per thread: its own scratch
-            k.ball_sizes(active, h, adj_ptr, adj_idx, size_h, size_next, threads)
-        k.scan_pairs(pairs, lo, hi, size_h, order, element_key, row_count, row_key, row_i, row_j)
+        k.ball_sizes(active, h, adj_ptr, adj_idx, size_h, size_next, threads)
+        k.scan_pairs(pairs, lo, hi, size_h, order, element_key, row_count, row_key, row_i, row_j,
+                     threads)
         count = int(row_count.sum()) // 2
         if count == 0:
             break
@@ -388,9 +386,9 @@ def _run_cpu(el: Elements, theta_deg, cos2, threads, limit, found=None):
             saturated = True
             break
         # P_{h+1} = E (E P_h)^T, E = erosion of the rows by the closed 1-ring.
-        k.erode_rows(pairs, lo, hi, adj_ptr, adj_idx, scratch, s_lo, s_hi)
-        k.transpose_bits(scratch, s_lo, s_hi, pairs, lo, hi)
-        k.erode_rows(pairs, lo, hi, adj_ptr, adj_idx, scratch, s_lo, s_hi)
+        k.erode_rows(pairs, lo, hi, adj_ptr, adj_idx, scratch, s_lo, s_hi, threads)
+        k.transpose_bits(scratch, s_lo, s_hi, pairs, lo, hi, threads)
+        k.erode_rows(pairs, lo, hi, adj_ptr, adj_idx, scratch, s_lo, s_hi, threads)
         pairs, scratch = scratch, pairs
         lo, hi, s_lo, s_hi = s_lo, s_hi, lo, hi
         h += 1
