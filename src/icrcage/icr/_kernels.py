@@ -238,7 +238,7 @@ def reference_update_a(a_ptr, a_word, a_bits, adj_ptr, adj_idx, w):
 @njit(parallel=True, cache=True)
 def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
                     blk_centre, blk_radius, blk_axis, blk_cos_pair, blk_cos_dir, blk_sin_dir,
-                    cos_dir, sin_dir, cos_pair, nthreads):
+                    cos_dir, sin_dir, cos_pair, out, out_lo, out_hi, nthreads):
     """Upper triangle (j > i) of S^0 in the engine's element order, pruned block by block.
 
     A block is the 64 elements of one word. Element ``a`` and block ``Y`` are skipped only when no
@@ -269,13 +269,19 @@ def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
       cos and sin of theta'.
     cos_pair : float
       cos(2 theta'), for the per-pair normal test.
+    out : (n, ceil(n / 64)) uint64
+      Zeros on entry (``np.zeros``: pages the kernel never writes are never touched); receives
+      the upper triangle.
+    out_lo, out_hi : (n,) int64
+      Receive the bounds of the non-zero words of each row (0, 0 for an empty row).
     """
     n = points.shape[0]
     d = points.shape[2]
     w = (n + 63) >> 6
-    out = np.zeros((n, w), np.uint64)
     for t in prange(nthreads):
         for a in range(t, n, nthreads):
+            out_lo[a] = 0
+            out_hi[a] = 0
             if degenerate[a]:
                 continue
             for blk in range(a >> 6, w):
@@ -318,8 +324,11 @@ def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
                         continue
                     if fc_elements(points, normals, a, b, cos2):
                         word |= U1 << np.uint64(b & 63)
-                out[a, blk] = word
-    return out
+                if word != ZERO:
+                    out[a, blk] = word
+                    if out_hi[a] == 0:
+                        out_lo[a] = blk
+                    out_hi[a] = blk + 1
 
 
 @njit(cache=True)
@@ -432,6 +441,24 @@ def erode_rows(src, lo, hi, adj_ptr, adj_idx, dst, dst_lo, dst_hi, nthreads):
                     new_hi = k + 1
             dst_lo[i] = new_lo
             dst_hi[i] = new_hi
+
+
+@njit(parallel=True, cache=True)
+def or_rows(dst, lo, hi, src, src_lo, src_hi, nthreads):
+    """``dst |= src`` row by row within the non-zero ranges; ``lo``/``hi`` become the union bounds."""
+    n = dst.shape[0]
+    for t in prange(nthreads):
+        for i in range(t, n, nthreads):
+            if src_hi[i] <= src_lo[i]:
+                continue
+            for k in range(src_lo[i], src_hi[i]):
+                dst[i, k] |= src[i, k]
+            if hi[i] <= lo[i]:
+                lo[i] = src_lo[i]
+                hi[i] = src_hi[i]
+            else:
+                lo[i] = min(lo[i], src_lo[i])
+                hi[i] = max(hi[i], src_hi[i])
 
 
 @njit(parallel=True, cache=True)

@@ -346,16 +346,18 @@ def _run_cpu(el: Elements, theta_deg, cos2, threads, limit, found=None):
     b_cos_dir = np.where(dir_angle < 0.5 * math.pi, np.cos(dir_angle), -2.0)
     b_sin_dir = np.sin(np.minimum(dir_angle, 0.5 * math.pi))
     cos_pair = math.cos(2.0 * theta) if 2.0 * theta < math.pi else -2.0
-    upper = k.s0_upper_pruned(points, normals, degenerate, centres, radii, cos2, b_centre, b_radius,
-                              b_axis, b_cos_pair, b_cos_dir, b_sin_dir, math.cos(theta),
-                              math.sin(theta), cos_pair, threads)
+    w = (n + 63) >> 6
+    # np.zeros maps zeroed pages lazily: rows' empty words are never touched.
+    upper = np.zeros((n, w), np.uint64)
     lo, hi = np.zeros(n, np.int64), np.zeros(n, np.int64)
     s_lo, s_hi = np.zeros(n, np.int64), np.zeros(n, np.int64)
-    k.row_ranges(upper, s_lo, s_hi, threads)
-    pairs = np.zeros_like(upper)
+    k.s0_upper_pruned(points, normals, degenerate, centres, radii, cos2, b_centre, b_radius,
+                      b_axis, b_cos_pair, b_cos_dir, b_sin_dir, math.cos(theta), math.sin(theta),
+                      cos_pair, upper, s_lo, s_hi, threads)
+    # S^0 = U | U^T; the bounds stay valid (zero outside), the first erosion tightens them.
+    pairs = np.zeros((n, w), np.uint64)
     k.transpose_bits(upper, s_lo, s_hi, pairs, lo, hi, threads)
-    np.bitwise_or(pairs, upper, out=pairs)
-    k.row_ranges(pairs, lo, hi, threads)
+    k.or_rows(pairs, lo, hi, upper, s_lo, s_hi, threads)
     scratch = upper  # reused as the second buffer of the erosion; s_lo, s_hi bound its content
     t_s0 = time.perf_counter() - t0
 
