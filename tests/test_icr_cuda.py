@@ -32,6 +32,7 @@ from icrcage.icr import _kernels, cuda, cuda_emulator, from_contacts, from_mesh,
 from icrcage.icr import run_icr
 from icrcage.mesh.io import write_ply
 from icrcage.mesh.primitives import ico_sphere
+from test_icr_engine import assert_same_result
 
 NVCC = shutil.which("nvcc")
 needs_nvcc = pytest.mark.skipif(NVCC is None, reason="nvcc (CUDA toolkit) is not on PATH")
@@ -46,15 +47,6 @@ without_gpu = pytest.mark.skipif(GPU_REASON is None, reason="a CUDA device is us
 
 KERNEL_DIR = Path(str(cuda.source_path("s0.cu"))).parent
 SHAPES = [(3, 3), (1, 2), (1, 3)]  # triangles, 2D contacts, point clouds
-
-
-def assert_same_result(a, b):
-    """Everything but timings and the back-end's name must agree exactly."""
-    assert a.levels == b.levels
-    assert a.best == b.best
-    assert a.saturated == b.saturated
-    assert a.degenerate == b.degenerate
-    assert np.array_equal(a.element_q, b.element_q)
 
 
 # ----------------------------------------------------------------------------------------------
