@@ -25,4 +25,6 @@ rule all:
 include: "workflow/rules/mesh.smk"
 include: "workflow/rules/icr.smk"
 include: "workflow/rules/report.smk"
+include: "workflow/rules/cage.smk"
 include: "workflow/rules/features.smk"
+include: "workflow/rules/learn.smk"

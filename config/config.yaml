@@ -7,7 +7,9 @@ defaults:
   - mesh: default
   - icr: default
   - report: default
+  - cage: default
   - features: default
+  - learn: default
   - tracking: default
   - experiment: paper
   - _self_

@@ -37,10 +37,20 @@ STAGES: dict[str, tuple[str, tuple[str, ...], str]] = {
         ("figures",),
         "draw figures 8 and 9 of one object: --object NAME --mesh PLY --icr DIR --out DIR",
     ),
+    "cage": (
+        "icrcage.cage.cli",
+        (),
+        "partial-cage scores of 2D grasps (OMPL + pymunk): results/cage/<object>.parquet  [key=value ...]",
+    ),
     "features": (
         "icrcage.grasp2d.cli",
         (),
         "the 2D grasp feature table of chapter 4 (parquet, object JSON, figures)  [key=value ...]",
+    ),
+    "learn": (
+        "icrcage.learn.cli",
+        (),
+        "grasp-quality networks of chapter 4.5: 10-fold CV, tables 6-11, figures 17-40  [key=value ...]",
     ),
 }
 

@@ -34,6 +34,8 @@ ICR = icfg.stage(CFG, "icr")
 REPORT = icfg.stage(CFG, "report")
 TRACKING = icfg.stage(CFG, "tracking")
 FEATURES = icfg.stage(CFG, "features")
+CAGE = icfg.stage(CFG, "cage")
+LEARN = icfg.stage(CFG, "learn")
 
 # Stage CLIs that compose the tree themselves read this same folder.
 os.environ.update({icfg.ENV_CONFIG_DIR: str(CONFIG_DIR)})
@@ -99,6 +101,8 @@ def final_outputs():
         *FEATURE_FILES["table"],
         *FEATURE_FILES["datasets"],
         *FEATURE_FILES["figures"],
+        *cage_targets(),
+        *learn_targets(),
     ]
 
 
@@ -184,6 +188,22 @@ def figures_overrides():
 def features_overrides():
     """The whole features section: the stage is one job."""
     return icfg.to_overrides("features", FEATURES)
+
+
+# ---- partial cages (thesis 3.1): icrcage.cage, rules in cage.smk -----------------------------
+
+
+def cage_targets():
+    """Files of the partial-cage stage that `rule all` asks for."""
+    return []
+
+
+# ---- learning grasp quality (thesis 4.5): icrcage.learn, rules in learn.smk -----------------
+
+
+def learn_targets():
+    """Files of the learning stage that `rule all` asks for."""
+    return []
 
 
 # ---- MLflow: one parent run per invocation, stage runs nested under it ----------------------
