@@ -1,0 +1,139 @@
+"""``icrcage learn``: the grasp-quality networks of thesis §4.5 from the command line.
+
+    icrcage learn cv --dataset D --structure S [--drop F] [--table P] [--out DIR] [KEY=VALUE ...]
+    icrcage learn predict --dataset D [--table P] [--out P] [--model-out P] [KEY=VALUE ...]
+    icrcage learn tables [--table P] [--cage] [KEY=VALUE ...]
+    icrcage learn figures [--objects-dir DIR] [--objects A,B,...] [KEY=VALUE ...]
+    icrcage learn all [KEY=VALUE ...]        (every step in this process, one after the other)
+
+``cv``: k-fold cross-validation of one structure (N_t1 ... N_m20d) on one dataset (D_S, a user
+label file's stem, a combination like D_ab), ``--drop f_x`` without one feature (Table 11); writes
+cv.json, oof.parquet and models.pt under learn.out_dir/cv/<dataset>/<structure>/ (ablation:
+learn.out_dir/ablation/<dataset>/without_<f>/). ``predict``: the best structure (learn.best)
+trained on all rows of a dataset, predicting every grasp: learn.out_dir/predictions/<dataset>.parquet.
+``tables``: Tables 6, 7, 11 and the comparisons under learn.tables_dir, Figures 17 and 18 under
+learn.figures_dir (``--cage``: f_pc is part of the ablation). ``figures``: the best grasps of every
+object (Figures 19-40). The feature table defaults to features.out_dir/features.parquet.
+
+Every ``KEY=VALUE`` is a Hydra override of the whole tree (``learn.folds=3``,
+``learn.train.iterations=20``, ``experiment=quick``). A bad input prints one line
+``error: <reason>`` and the exit status is 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+from icrcage.errors import UserError
+
+STEPS = ("cv", "predict", "tables", "figures", "all")
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, through UserError, instead of argparse's usage + exit
+        raise UserError(f"icrcage learn: {message}")
+
+
+def parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="icrcage learn", add_help=False)
+    p.add_argument("step", choices=STEPS)
+    p.add_argument("--dataset")
+    p.add_argument("--structure")
+    p.add_argument("--drop")
+    p.add_argument("--table")
+    p.add_argument("--out")
+    p.add_argument("--model-out")
+    p.add_argument("--objects-dir")
+    p.add_argument("--objects")
+    p.add_argument("--cage", action="store_true")
+    p.add_argument("-q", "--quiet", action="store_true")
+    p.add_argument("overrides", nargs="*")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run ``icrcage learn``; returns the exit status (0, or 2 after an ``error:`` line)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or any(a in ("-h", "--help") for a in argv):
+        print(__doc__.strip())
+        return 0 if argv else 2
+    from icrcage.cli import setup_logging
+
+    setup_logging()
+    log = logging.getLogger("icrcage.learn")
+    old = log.level
+    try:
+        args = parser().parse_intermixed_args(argv)
+        for o in args.overrides:
+            if "=" not in o.lstrip("~") and not o.startswith("~"):
+                raise UserError(f"unexpected argument {o!r}: expected KEY=VALUE")
+        log.setLevel(logging.WARNING if args.quiet else logging.INFO)
+        run(args)
+        return 0
+    except UserError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        log.setLevel(old)
+
+
+def run(args) -> None:
+    from icrcage import config
+
+    from . import stage
+
+    cfg = config.compose(args.overrides)
+    learn, features = config.stage(cfg, "learn"), config.stage(cfg, "features")
+    tracking = cfg.get("tracking")
+    stage.check_section(learn)
+    s = stage.merged(learn)
+    table = args.table or str(Path(features.get("out_dir", "results/features")) / "features.parquet")
+    objects_dir = args.objects_dir or features.get("objects_dir", "results/objects2d")
+    cage = args.cage or bool((cfg.get("cage") or {}).get("enabled", False))
+
+    def need(name):
+        value = getattr(args, name)
+        if not value:
+            raise UserError(f"icrcage learn {args.step}: --{name} is required")
+        return value
+
+    if args.step == "cv":
+        stage.run_cv(learn, features, table, need("dataset"), need("structure"), args.drop,
+                     args.out, tracking)
+    elif args.step == "predict":
+        stage.run_predict(learn, features, table, need("dataset"), args.out, args.model_out, tracking)
+    elif args.step == "tables":
+        stage.run_tables(learn, features, table, cage, tracking)
+    elif args.step == "figures":
+        stage.run_figures(learn, features, _objects(args, features), objects_dir, tracking)
+    else:  # all, in this process
+        from .datasets import SYNTHETIC, dataset_list
+
+        sets = [d.name for d in dataset_list(features, s)]
+        if SYNTHETIC in sets:
+            for name in s["structures"]:
+                stage.run_cv(learn, features, table, SYNTHETIC, name, tracking=tracking)
+        for d in sets:
+            if d != SYNTHETIC:
+                stage.run_cv(learn, features, table, d, s["best"], tracking=tracking)
+            for f in stage.ablation_features(learn, cage):
+                stage.run_cv(learn, features, table, d, s["best"], drop=f, tracking=tracking)
+            stage.run_predict(learn, features, table, d, tracking=tracking)
+        stage.run_tables(learn, features, table, cage, tracking)
+        if s["figures"]["enabled"]:
+            stage.run_figures(learn, features, _objects(args, features), objects_dir, tracking)
+
+
+def _objects(args, features) -> list[str]:
+    if args.objects:
+        return [o for o in args.objects.split(",") if o]
+    from icrcage.grasp2d.stage import object_names
+
+    return object_names(features)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

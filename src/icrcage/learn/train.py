@@ -1,0 +1,283 @@
+"""Training of one grasp-quality network as the thesis (§4.5.2): an evolutionary initialisation of
+the weights, then a quasi-Newton method on the mean squared error.
+
+:class:`GraspQualityRegressor` is a small scikit-learn-like estimator (``fit(X, y)``,
+``predict(X)``, ``random_state``):
+
+1. the inputs are standardised (scikit-learn's ``StandardScaler``, fitted on the training rows —
+   OpenNN scales its inputs by mean and standard deviation too);
+2. **evolutionary initialisation**: ``population`` random networks (Glorot-uniform weights) evolve
+   for ``generations`` generations; fitness is the mean squared error on ``fitness_rows`` training
+   rows drawn once per fit (all rows when fewer). Each generation keeps the ``elite`` best networks
+   and fills the rest with children of tournament-selected parents (tournaments of
+   ``tournament`` networks), by intermediate recombination (every weight drawn on the line through
+   the parents' weights, extended by 25 % past either parent) and Gaussian mutation (each weight,
+   with probability ``mutation_rate`` (default ``1 / n_params``), moved by N(0, ``mutation_std``)).
+   The whole population is evaluated as batched matrix products (:func:`.networks.forward`);
+3. **quasi-Newton**: ``torch.optim.LBFGS`` (strong-Wolfe line search) from the best network, full
+   batch, for ``iterations`` iterations (fewer when the gradient or the change vanishes).
+
+Everything random comes from ``random_state`` (a ``torch.Generator`` and a numpy ``Generator``);
+with ``torch.set_num_threads(1)`` two fits with the same seed give the same weights.
+``loss_curve_`` holds the training RMSE after each quasi-Newton iteration (Figure 18),
+``generation_loss_`` the best fitness (RMSE on the fitness rows) of each generation.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from icrcage.errors import UserError
+
+from . import networks
+
+
+@dataclass
+class TrainSettings:
+    """The training parameters (config ``learn.train``)."""
+
+    generations: int = 50
+    population: int = 32
+    elite: int = 2
+    tournament: int = 3
+    mutation_rate: float | None = None  # None: 1 / n_params
+    mutation_std: float = 0.1
+    fitness_rows: int = 2048
+    iterations: int = 250
+    history_size: int = 50
+    dtype: str = "float64"
+
+    def check(self, prefix: str = "learn.train") -> None:
+        """UserError (one line) for an impossible value."""
+        def integer(name, low):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < low:
+                raise UserError(f"{prefix}.{name}={v!r}: must be an integer >= {low}")
+
+        integer("generations", 0)
+        integer("population", 2)
+        integer("elite", 0)
+        integer("tournament", 1)
+        integer("fitness_rows", 1)
+        integer("iterations", 0)
+        integer("history_size", 1)
+        if self.elite >= self.population:
+            raise UserError(f"{prefix}.elite={self.elite}: must be smaller than "
+                            f"{prefix}.population={self.population}")
+        rate = self.mutation_rate
+        if rate is not None and (not isinstance(rate, (int, float)) or isinstance(rate, bool)
+                                 or not 0 <= rate <= 1):
+            raise UserError(f"{prefix}.mutation_rate={rate!r}: must be null or in [0, 1]")
+        std = self.mutation_std
+        if not isinstance(std, (int, float)) or isinstance(std, bool) or not std >= 0 \
+                or not math.isfinite(std):
+            raise UserError(f"{prefix}.mutation_std={std!r}: must be a number >= 0")
+        if self.dtype not in ("float32", "float64"):
+            raise UserError(f"{prefix}.dtype={self.dtype!r}: choose float32 or float64")
+
+    @classmethod
+    def from_section(cls, section: dict | None, prefix: str = "learn.train") -> TrainSettings:
+        section = dict(section or {})
+        known = set(cls.__dataclass_fields__)
+        unknown = sorted(set(section) - known)
+        if unknown:
+            raise UserError(f"{prefix}: unknown key(s) {', '.join(unknown)} "
+                            f"(known: {', '.join(sorted(known))})")
+        s = cls(**section)
+        s.check(prefix)
+        return s
+
+
+@dataclass
+class GraspQualityRegressor:
+    """A network of one of the 14 structures, trained as the thesis; predicts qualities in [0, 1].
+
+    Parameters
+    ----------
+    structure : str
+      ``N_t1`` ... ``N_m20d`` (:data:`.networks.STRUCTURES`).
+    settings : TrainSettings
+    random_state : int
+    """
+
+    structure: str = "N_t20d"
+    settings: TrainSettings = field(default_factory=TrainSettings)
+    random_state: int = 0
+
+    # ---- fit ------------------------------------------------------------------------------
+
+    def fit(self, X, y) -> GraspQualityRegressor:
+        """Train on ``X`` (n, n_features) float and ``y`` (n,) float in [0, 1]; returns self."""
+        import torch
+        from sklearn.preprocessing import StandardScaler
+
+        X, y = _check_xy(X, y)
+        self.settings.check()
+        self.structure_ = networks.structure(self.structure)
+        dtype = getattr(torch, self.settings.dtype)
+        self.n_features_in_ = X.shape[1]
+        self.scaler_ = StandardScaler().fit(X)
+        x = torch.as_tensor(self.scaler_.transform(X), dtype=dtype)
+        t = torch.as_tensor(y, dtype=dtype)
+        gen = torch.Generator().manual_seed(int(self.random_state))
+        rng = np.random.default_rng(int(self.random_state))
+        t0 = time.perf_counter()
+        best, self.generation_loss_ = self._evolve(x, t, gen, rng, dtype)
+        t1 = time.perf_counter()
+        self.params_, self.loss_curve_ = self._quasi_newton(best, x, t)
+        self.n_iter_ = len(self.loss_curve_)
+        self.fit_time_s_ = {"evolution": t1 - t0, "quasi_newton": time.perf_counter() - t1}
+        return self
+
+    def _evolve(self, x, t, gen, rng, dtype):
+        """The best network after the evolutionary initialisation, and the best RMSE per generation."""
+        import torch
+
+        s, st = self.settings, self.structure_
+        n = x.shape[0]
+        rows = rng.choice(n, size=s.fitness_rows, replace=False) if n > s.fitness_rows else None
+        xf = x if rows is None else x[torch.as_tensor(rows)]
+        tf = t if rows is None else t[torch.as_tensor(rows)]
+        pop = networks.init_population(st, x.shape[1], s.population, gen, dtype)
+        n_params = pop.shape[1]
+        rate = s.mutation_rate if s.mutation_rate is not None else 1.0 / n_params
+        history = []
+        with torch.no_grad():
+            fitness = _population_mse(st, pop, xf, tf)
+            for _ in range(s.generations):
+                order = torch.argsort(fitness)
+                history.append(math.sqrt(float(fitness[order[0]])))
+                n_child = s.population - s.elite
+                parents = []
+                for _k in range(2):  # two tournaments per child
+                    entrants = torch.randint(0, s.population, (n_child, s.tournament), generator=gen)
+                    winner = torch.gather(entrants, 1, torch.argmin(fitness[entrants], 1, keepdim=True))
+                    parents.append(pop[winner.squeeze(1)])
+                u = torch.rand((n_child, n_params), generator=gen, dtype=dtype) * 1.5 - 0.25
+                children = parents[0] + u * (parents[1] - parents[0])
+                mutate = torch.rand((n_child, n_params), generator=gen, dtype=dtype) < rate
+                noise = torch.randn((n_child, n_params), generator=gen, dtype=dtype) * s.mutation_std
+                children = children + mutate * noise
+                elite = pop[order[: s.elite]]
+                child_fitness = _population_mse(st, children, xf, tf)
+                pop = torch.cat([elite, children])
+                fitness = torch.cat([fitness[order[: s.elite]], child_fitness])
+            best = pop[torch.argmin(fitness)].clone()
+        return best, history
+
+    def _quasi_newton(self, start, x, t):
+        """L-BFGS from ``start``; returns the weights and the training RMSE after each iteration."""
+        import torch
+
+        s, st = self.settings, self.structure_
+        w = start.clone().requires_grad_(True)
+        if s.iterations == 0:
+            return w.detach(), []
+        opt = torch.optim.LBFGS([w], lr=1.0, max_iter=s.iterations, max_eval=s.iterations * 5 // 4 + 25,
+                                history_size=s.history_size, line_search_fn="strong_wolfe",
+                                tolerance_grad=1e-10, tolerance_change=1e-14)
+        best_of_iter: dict[int, float] = {}
+
+        def closure():
+            opt.zero_grad()
+            loss = torch.mean((networks.forward(st, w, x) - t) ** 2)
+            loss.backward()
+            # LBFGS counts an iteration before its line search: the evaluations of iteration k's
+            # search are made with n_iter == k, and the point it accepts is the lowest of them.
+            k = opt.state[w].get("n_iter", 0)
+            value = float(loss.detach())
+            if k > 0:
+                best_of_iter[k] = min(value, best_of_iter.get(k, math.inf))
+            return loss
+
+        opt.step(closure)
+        with torch.no_grad():
+            final = float(torch.mean((networks.forward(st, w, x) - t) ** 2))
+        curve = [math.sqrt(best_of_iter[k]) for k in sorted(best_of_iter)]
+        if curve:
+            curve[-1] = math.sqrt(final)
+        return w.detach(), curve
+
+    # ---- predict --------------------------------------------------------------------------
+
+    def predict(self, X) -> np.ndarray:
+        """Quality of each row of ``X`` (n, n_features): (n,) float64 in [0, 1]."""
+        import torch
+
+        if not hasattr(self, "params_"):
+            raise UserError("GraspQualityRegressor: call fit before predict")
+        X = _check_x(X)
+        if X.shape[1] != self.n_features_in_:
+            raise UserError(f"GraspQualityRegressor: {X.shape[1]} features, fitted with "
+                            f"{self.n_features_in_}")
+        x = torch.as_tensor(self.scaler_.transform(X), dtype=self.params_.dtype)
+        with torch.no_grad():
+            return networks.forward(self.structure_, self.params_, x).numpy().astype(np.float64)
+
+    # ---- files ----------------------------------------------------------------------------
+
+    def to_bytes(self, features: list[str] | None = None) -> bytes:
+        """The fitted model as a ``torch.save`` file: weights, scaler, structure, settings."""
+        import torch
+
+        buf = io.BytesIO()
+        torch.save({
+            "structure": self.structure, "random_state": self.random_state,
+            "settings": asdict(self.settings), "features": list(features or []),
+            "params": self.params_, "scaler_mean": self.scaler_.mean_,
+            "scaler_scale": self.scaler_.scale_, "loss_curve": self.loss_curve_,
+        }, buf)
+        return buf.getvalue()
+
+    @classmethod
+    def from_bytes(cls, data: bytes) -> GraspQualityRegressor:
+        """A fitted model from :meth:`to_bytes`."""
+        import torch
+        from sklearn.preprocessing import StandardScaler
+
+        d = torch.load(io.BytesIO(data), weights_only=False)
+        model = cls(structure=d["structure"], settings=TrainSettings(**d["settings"]),
+                    random_state=d["random_state"])
+        model.structure_ = networks.structure(d["structure"])
+        model.params_ = d["params"]
+        model.scaler_ = StandardScaler()
+        model.scaler_.mean_, model.scaler_.scale_ = d["scaler_mean"], d["scaler_scale"]
+        model.scaler_.var_ = model.scaler_.scale_ ** 2
+        model.scaler_.n_features_in_ = len(model.scaler_.mean_)
+        model.n_features_in_ = len(model.scaler_.mean_)
+        model.loss_curve_ = d["loss_curve"]
+        model.features_ = d["features"]
+        return model
+
+
+def _population_mse(struct, pop, x, t):
+    """(P,) mean squared error of each network of ``pop`` (P, n_params) on ``x``, ``t``."""
+    import torch
+
+    return torch.mean((networks.forward(struct, pop, x) - t) ** 2, dim=1)
+
+
+def _check_x(X) -> np.ndarray:
+    X = np.asarray(X, dtype=np.float64)
+    if X.ndim != 2 or X.shape[1] < 1:
+        raise UserError(f"features: expected an (n, n_features) array, got shape {X.shape}")
+    if not np.isfinite(X).all():
+        raise UserError("features: NaN or infinite values")
+    return X
+
+
+def _check_xy(X, y) -> tuple[np.ndarray, np.ndarray]:
+    X = _check_x(X)
+    y = np.asarray(y, dtype=np.float64)
+    if y.shape != (X.shape[0],):
+        raise UserError(f"labels: expected shape ({X.shape[0]},), got {y.shape}")
+    if X.shape[0] < 2:
+        raise UserError(f"features: {X.shape[0]} rows, at least 2 are needed to train")
+    if not np.isfinite(y).all() or (y < 0).any() or (y > 1).any():
+        raise UserError("labels: expected finite qualities in [0, 1]")
+    return X, y

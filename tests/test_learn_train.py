@@ -1,0 +1,165 @@
+"""Training (evolutionary initialisation + L-BFGS), cross-validation folds and metrics, and the
+dataset rules of the learning stage (icrcage.learn.train, .cv, .datasets)."""
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from icrcage.errors import UserError
+from icrcage.learn import cv, datasets
+from icrcage.learn.train import GraspQualityRegressor, TrainSettings
+
+torch.set_num_threads(1)
+FAST = dict(generations=5, population=8, iterations=40, fitness_rows=128)
+
+
+def synthetic(n=300, d=3, seed=0):
+    """A smooth target in (0, 1) of d inputs."""
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(0, 1, (n, d))
+    y = 0.5 + 0.4 * np.sin(2.5 * X[:, 0]) * X[:, 1] - 0.2 * X[:, 2] ** 2
+    return X, y
+
+
+def test_training_lowers_the_loss():
+    X, y = synthetic()
+    m = GraspQualityRegressor("N_t5d", TrainSettings(**FAST), random_state=1).fit(X, y)
+    # evolution improves its best network, L-BFGS goes on from there
+    assert m.generation_loss_[-1] <= m.generation_loss_[0]
+    assert m.loss_curve_[-1] < 0.5 * m.generation_loss_[-1]
+    assert m.loss_curve_[-1] < m.loss_curve_[0]
+    assert len(m.loss_curve_) == m.n_iter_ <= 40
+    rmse = np.sqrt(np.mean((m.predict(X) - y) ** 2))
+    assert rmse == pytest.approx(m.loss_curve_[-1], rel=1e-3)
+    assert rmse < 0.5 * y.std()
+    p = m.predict(X)
+    assert p.dtype == np.float64 and ((p >= 0) & (p <= 1)).all()
+
+
+def test_same_seed_same_model_other_seed_other_model():
+    X, y = synthetic(n=200)
+    s = TrainSettings(**FAST)
+    a = GraspQualityRegressor("N_m3", s, random_state=5).fit(X, y).predict(X)
+    b = GraspQualityRegressor("N_m3", s, random_state=5).fit(X, y).predict(X)
+    c = GraspQualityRegressor("N_m3", s, random_state=6).fit(X, y).predict(X)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_model_round_trips_through_bytes():
+    X, y = synthetic(n=100)
+    m = GraspQualityRegressor("N_t3", TrainSettings(**FAST), random_state=0).fit(X, y)
+    back = GraspQualityRegressor.from_bytes(m.to_bytes(["f_a", "f_b", "f_c"]))
+    np.testing.assert_array_equal(back.predict(X), m.predict(X))
+    assert back.features_ == ["f_a", "f_b", "f_c"]
+
+
+@pytest.mark.parametrize("key,value,match", [
+    ("population", 1, "population=1: must be an integer >= 2"),
+    ("iterations", -1, "iterations=-1"),
+    ("elite", 8, "elite=8: must be smaller than"),
+    ("mutation_rate", 2.0, "mutation_rate=2.0"),
+    ("dtype", "float16", "dtype='float16'"),
+])
+def test_impossible_settings_are_one_line_errors(key, value, match):
+    with pytest.raises(UserError, match=match) as exc:
+        TrainSettings(**{**FAST, key: value}).check()
+    assert "\n" not in str(exc.value)
+
+
+def test_bad_inputs_are_one_line_errors():
+    m = GraspQualityRegressor("N_t1", TrainSettings(**FAST))
+    with pytest.raises(UserError, match="NaN"):
+        m.fit(np.array([[0.1], [np.nan]]), np.array([0.1, 0.2]))
+    with pytest.raises(UserError, match=r"\[0, 1\]"):
+        m.fit(np.array([[0.1], [0.2]]), np.array([0.1, 1.5]))
+    with pytest.raises(UserError, match="call fit"):
+        m.predict(np.zeros((2, 1)))
+
+
+# ---- folds and metrics -----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("n,k", [(10, 10), (103, 10), (50, 3)])
+def test_folds_are_disjoint_and_cover_every_row(n, k):
+    fold = cv.make_folds(n, k, seed=4)
+    assert fold.shape == (n,)
+    assert set(fold) == set(range(k))  # every fold used; each row in exactly one fold
+    sizes = np.bincount(fold)
+    assert sizes.max() - sizes.min() <= 1
+    np.testing.assert_array_equal(fold, cv.make_folds(n, k, seed=4))
+    assert not np.array_equal(fold, cv.make_folds(n, k, seed=5))
+
+
+def test_fold_counts_are_checked():
+    with pytest.raises(UserError, match="learn.folds=1"):
+        cv.make_folds(10, 1, 0)
+    with pytest.raises(UserError, match="fewer than learn.folds=10"):
+        cv.make_folds(5, 10, 0)
+
+
+def test_metrics_on_a_hand_made_example():
+    y = np.array([0.0, 0.5, 1.0, 0.5])
+    p = np.array([0.1, 0.5, 0.9, 0.3])
+    m = cv.fold_metrics(y, p)
+    sse = 0.01 + 0 + 0.01 + 0.04
+    assert m["rmse"] == pytest.approx(np.sqrt(sse / 4))
+    assert m["nse"] == pytest.approx(sse / 0.5)  # sum of (y - mean y)^2 = 0.25 + 0 + 0.25 + 0
+    assert m["rmse_scaled"] == pytest.approx(2 * np.sqrt(sse / 4))  # labels span [0, 1]
+    assert m["correlation"] == pytest.approx(np.corrcoef(y, p)[0, 1])
+
+
+def test_cross_validation_is_reproducible_and_out_of_fold():
+    X, y = synthetic(n=120)
+    s = TrainSettings(**FAST)
+    a = cv.cross_validate(X, y, "N_t3", s, 3, seed=2)
+    b = cv.cross_validate(X, y, "N_t3", s, 3, seed=2)
+    assert a["summary"] == b["summary"]
+    np.testing.assert_array_equal(a["prediction"], b["prediction"])
+    assert np.isfinite(a["prediction"]).all()
+    assert [f["fold"] for f in a["folds"]] == [0, 1, 2]
+    assert sum(f["n_test"] for f in a["folds"]) == 120
+    for k, f in enumerate(a["folds"]):  # each fold's metrics are those of its own test rows
+        test = a["fold"] == k
+        assert f["rmse"] == pytest.approx(np.sqrt(np.mean((a["prediction"][test] - y[test]) ** 2)))
+    assert a["summary"]["rmse_mean"] == pytest.approx(np.mean([f["rmse"] for f in a["folds"]]))
+
+
+# ---- datasets --------------------------------------------------------------------------------
+
+
+def table():
+    nan = np.nan
+    return pd.DataFrame({
+        "object": ["a"] * 5, "i": range(5), "j": range(1, 6),
+        "f_fc": [0.1, 0.2, 0.3, 0.4, 0.5], "f_lm": [0.5] * 5,
+        "f_pc": [0.2, nan, 0.3, 0.1, 0.2],
+        "label_D_S": [0.0, 1.0, nan, nan, nan],
+        "label_D_a": [nan, 0.5, 0.25, nan, nan],
+        "label_D_b": [nan, 1.0, nan, 0.75, nan],
+    })
+
+
+def test_dataset_list_and_combination_names():
+    feats = {"labels": {"synthetic": True, "files": ["x/D_a.csv", "y/D_b.csv", "D_c.csv"]}}
+    names = [d.name for d in datasets.dataset_list(feats, {"combinations": True})]
+    assert names == ["D_S", "D_a", "D_b", "D_c", "D_ab", "D_ac", "D_bc", "D_abc"]
+    assert [d.name for d in datasets.dataset_list(feats, {"combinations": False})] == names[:4]
+    assert datasets.combination_name(["alice", "bob"]) == "alice+bob"
+    with pytest.raises(UserError, match="learn.datasets: D_x not among"):
+        datasets.dataset_list(feats, {"datasets": ["D_x"]})
+
+
+def test_combination_is_the_union_with_labels_averaged():
+    d = datasets.Dataset("D_ab", ("D_a", "D_b"))
+    rows, y = datasets.dataset_rows(table(), d)
+    np.testing.assert_array_equal(rows, [1, 2, 3])
+    np.testing.assert_allclose(y, [0.75, 0.25, 0.75])  # row 1: mean of 0.5 and 1.0
+
+
+def test_feature_selection_leaves_out_columns_with_nan():
+    t = table()
+    rows, _ = datasets.dataset_rows(t, datasets.Dataset("D_S", ("D_S",)))  # rows 0, 1: f_pc NaN on 1
+    assert datasets.select_features(t, rows, "D_S") == (["f_fc", "f_lm"], ["f_pc"])
+    assert datasets.select_features(t, np.array([0, 2, 3]), "x") == (["f_fc", "f_lm", "f_pc"], [])
