@@ -159,6 +159,37 @@ def test_regions_of_the_best_icr_are_consistent():
     assert not (masks["region_1"] & ~masks["stable_2"]).any()
 
 
+@pytest.mark.parametrize("theta", [5.0, 20.0, 45.0, 80.0])
+def test_cpu_stable_set_equals_the_reference_pair_by_pair(banana_2k, theta):
+    """The S^0 bounds (skip a group, set a group whole) never change a pair: on a sphere (where
+    most pairs are set whole), a thin-walled tube (inner and outer walls face each other, as in a
+    cup), a remeshed YCB banana, at narrow and wide cones."""
+    import trimesh
+
+    from icrcage.geometry.force_closure import cos2_of
+    from icrcage.icr.engine import locality_order, stable_pairs_cpu
+
+    tube = trimesh.creation.annulus(r_min=0.9, r_max=1.0, height=2.0, sections=48)
+    found = []
+    for el in (sphere(16), from_mesh(tube.vertices, tube.faces), from_mesh(*banana_2k)):
+        cos2 = cos2_of(theta)
+        ref = _kernels.s0_reference(el.points, el.normals, el.degenerate, cos2)
+        order = locality_order(el.centres, el.normals)
+        pairs, mask, _, _ = stable_pairs_cpu(el.points[order], el.normals[order],
+                                             el.degenerate[order], theta, cos2, 2)
+        n = el.n
+        dense = np.unpackbits(pairs.view(np.uint8), axis=1, bitorder="little")[:, :n].astype(bool)
+        back = np.zeros_like(dense)
+        back[np.ix_(order, order)] = dense
+        expected = np.unpackbits(ref.view(np.uint8), axis=1, bitorder="little")[:, :n].astype(bool)
+        assert np.array_equal(back, expected), (theta, n)
+        found.append(int(back.sum()))
+        exact = np.zeros_like(mask)
+        _kernels.row_masks(pairs, exact, 2)
+        assert not (exact & ~mask).any()
+    assert found[0] > 0 and found[1] > 0, found  # the sphere and the tube have pairs at any theta
+
+
 def test_transpose_kernel_matches_numpy():
     rng = np.random.default_rng(3)
     n = 200
@@ -166,13 +197,20 @@ def test_transpose_kernel_matches_numpy():
     dense = rng.random((n, n)) < 0.05
     packed = np.packbits(np.pad(dense, ((0, 0), (0, 64 * w - n))), axis=1, bitorder="little")
     matrix = packed.view(np.uint64).copy()
-    lo, hi = np.zeros(n, np.int64), np.zeros(n, np.int64)
-    _kernels.row_ranges(matrix, lo, hi, 2)
+    mask = np.zeros(_kernels.mask_shape(n), np.uint64)
+    _kernels.row_masks(matrix, mask, 2)
+    # a stale destination: its old words (named by its mask) must be cleared
     out = np.zeros_like(matrix)
-    out_lo, out_hi = np.zeros(n, np.int64), np.zeros(n, np.int64)
-    _kernels.transpose_bits(matrix, lo, hi, out, out_lo, out_hi, 2)
+    out[:, 1] = np.uint64(12345)
+    out_mask = np.zeros_like(mask)
+    out_mask[:, 0] = np.uint64(0b10)
+    _kernels.transpose_bits(matrix, mask, out, out_mask, 2)
     back = np.unpackbits(out.view(np.uint8), axis=1, bitorder="little")[:, :n].astype(bool)
     assert np.array_equal(back, dense.T)
+    # the new masks cover every non-zero word
+    exact = np.zeros_like(mask)
+    _kernels.row_masks(out, exact, 2)
+    assert not (exact & ~out_mask).any()
 
 
 def test_2d_contacts_and_point_clouds_use_the_same_engine():

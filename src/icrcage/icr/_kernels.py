@@ -235,100 +235,161 @@ def reference_update_a(a_ptr, a_word, a_bits, adj_ptr, adj_idx, w):
 # --------------------------------------------------------------------------------------------
 
 
+@njit(inline="always", cache=True)
+def _may_pass(a, normals, centres, radii, g, g_centre, g_radius, g_axis, g_cos_pair, g_cos_dir,
+              g_sin_dir, cos_dir, sin_dir, d):
+    """False when no pair of element ``a`` and group ``g`` can be in S^0 (see s0_upper_pruned)."""
+    dot_n = 0.0
+    for c in range(d):
+        dot_n -= normals[a, c] * g_axis[g, c]
+    if dot_n < g_cos_pair[g]:
+        return False
+    dist2 = 0.0
+    dot_a = 0.0
+    dot_y = 0.0
+    for c in range(d):
+        dc = g_centre[g, c] - centres[a, c]
+        dist2 += dc * dc
+        dot_a += dc * normals[a, c]
+        dot_y += dc * g_axis[g, c]
+    dist = np.sqrt(dist2)
+    reach = radii[a] + g_radius[g]
+    if dist > reach * (1.0 + 1e-9):
+        sin_d = reach / dist
+        cos_d = np.sqrt(1.0 - sin_d * sin_d)
+        if abs(dot_a) < (cos_dir * cos_d - sin_dir * sin_d) * dist:
+            return False
+        if g_cos_dir[g] > -1.5:
+            lim = g_cos_dir[g] * cos_d - g_sin_dir[g] * sin_d
+            if abs(dot_y) < lim * dist:
+                return False
+    return True
+
+
+@njit(inline="always", cache=True)
+def _must_pass(a, normals, centres, radii, g, g_centre, g_radius, g_axis, g_cos_acc, g_sin_acc,
+               cos_acc, sin_acc, d):
+    """True when every pair of element ``a`` and group ``g`` is in S^0 (see s0_upper_pruned)."""
+    if g_cos_acc[g] < -1.5:
+        return False
+    dist2 = 0.0
+    dot_a = 0.0
+    dot_y = 0.0
+    for c in range(d):
+        dc = g_centre[g, c] - centres[a, c]
+        dist2 += dc * dc
+        dot_a += dc * normals[a, c]
+        dot_y += dc * g_axis[g, c]
+    # s_a = seg . n_a and s_b = -seg . n_b take the signs of dot_a and -dot_y: they must agree
+    if not dot_a * dot_y < 0.0:
+        return False
+    dist = np.sqrt(dist2)
+    reach = radii[a] + g_radius[g]
+    if not dist > reach * (1.0 + 1e-9):
+        return False
+    sin_d = reach / dist
+    if sin_d >= sin_acc or sin_d >= g_sin_acc[g]:
+        return False
+    cos_d = np.sqrt(1.0 - sin_d * sin_d)
+    # cos(x - delta) = cos x cos delta + sin x sin delta, x - delta in (0, pi / 2)
+    if abs(dot_a) <= (cos_acc * cos_d + sin_acc * sin_d) * dist:
+        return False
+    return abs(dot_y) > (g_cos_acc[g] * cos_d + g_sin_acc[g] * sin_d) * dist
+
+
 @njit(parallel=True, cache=True)
 def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
                     blk_centre, blk_radius, blk_axis, blk_cos_pair, blk_cos_dir, blk_sin_dir,
-                    cos_dir, sin_dir, cos_pair, out, out_lo, out_hi, nthreads):
-    """Upper triangle (j > i) of S^0 in the engine's element order, pruned block by block.
+                    grp_centre, grp_radius, grp_axis, grp_cos_pair, grp_cos_dir, grp_sin_dir,
+                    grp_cos_acc, grp_sin_acc, cos_dir, sin_dir, cos_acc, sin_acc, cos_pair,
+                    out, out_mask, nthreads):
+    """Upper triangle (j > i) of S^0 in the engine's element order, decided group by group.
 
-    A block is the 64 elements of one word. Element ``a`` and block ``Y`` are skipped only when no
-    pair can pass whatever the exact positions inside their bounding spheres and normal cones; every
-    pair that is not skipped is decided by :func:`fc_elements`, so pruning never changes the result.
-    Two necessary conditions of a passing pair (a, b) are used, with theta' = theta + margin:
+    Elements are bounded in blocks of 64 (one word) and groups of 8 consecutive elements: a
+    bounding sphere and a normal cone (axis, half-angle beta) each. For element ``a`` and a block,
+    then each of its groups, conservative tests on the bounds decide, whatever the exact positions
+    inside them, that no pair can pass (the group is skipped) or, for a group, that every pair
+    passes (its bits are set); every other pair is decided by :func:`fc_elements`. The bounds are
+    widened by a margin far above float64 rounding of the predicate, so the result is exactly that
+    of testing every pair. With theta' = theta + margin:
 
-    * normals: the angle between n_a and -n_b is below 2 theta (the segment lies within theta of
-      both n_a and -n_b), so n_a lies within 2 theta' + beta_Y of -axis_Y;
-    * direction: every vertex-to-vertex segment lies within theta of +-n_a and of +-n_b, and it
-      deviates from the centre-to-centre segment D by at most delta = asin(R / |D|), R the sum of
-      the bounding radii; so D lies within theta' + delta of +-n_a and theta' + beta_Y + delta of
-      +-axis_Y. cos(x + delta) is expanded as cos x cos delta - sin x sin delta.
+    * reject, normals: the angle between n_a and -n_b is below 2 theta (the segment lies within theta
+      of both n_a and -n_b), so n_a lies within 2 theta' + beta of -axis;
+    * reject, direction: every vertex-to-vertex segment lies within theta of +-n_a and of +-n_b, and
+      it deviates from the centre-to-centre segment D by at most delta = asin(R / |D|), R the sum of
+      the bounding radii; so D lies within theta' + delta of +-n_a and theta' + beta + delta of
+      +-axis. cos(x + delta) is expanded as cos x cos delta - sin x sin delta;
+    * accept, with theta'' = theta - margin: D lies within theta'' - delta of +-n_a and within
+      theta'' - beta - delta of +-axis (so every segment lies within theta'' of +-n_a and of +-n_b),
+      and D . n_a and D . axis have opposite signs (s_a s_b > 0).
 
     Parameters
     ----------
     centres, radii : (n, d), (n,) float64
       Bounding sphere of each element's extreme points.
     blk_centre, blk_radius : (w, d), (w,) float64
-      Bounding sphere of each block (covering its elements' spheres).
+      Bounding sphere of each block (covering its elements' spheres); ``grp_*`` the same for the
+      groups of 8, (ceil(n / 8), ...).
     blk_axis : (w, d) float64
-      Axis of each block's normal cone, half-angle beta_Y.
+      Axis of each block's normal cone, half-angle beta.
     blk_cos_pair : (w,) float64
-      cos(2 theta' + beta_Y), or -2 where that angle reaches pi (no pruning).
+      cos(2 theta' + beta), or -2 where that angle reaches pi (no pruning).
     blk_cos_dir, blk_sin_dir : (w,) float64
-      cos and sin of theta' + beta_Y; blk_cos_dir = -2 where that angle reaches pi / 2.
-    cos_dir, sin_dir : float
-      cos and sin of theta'.
+      cos and sin of theta' + beta; blk_cos_dir = -2 where that angle reaches pi / 2.
+    grp_cos_acc, grp_sin_acc : (ceil(n / 8),) float64
+      cos and sin of theta'' - beta; grp_cos_acc = -2 where that angle is not positive.
+    cos_dir, sin_dir, cos_acc, sin_acc : float
+      cos and sin of theta' and of theta''.
     cos_pair : float
       cos(2 theta'), for the per-pair normal test.
     out : (n, ceil(n / 64)) uint64
       Zeros on entry (``np.zeros``: pages the kernel never writes are never touched); receives
       the upper triangle.
-    out_lo, out_hi : (n,) int64
-      Receive the bounds of the non-zero words of each row (0, 0 for an empty row).
+    out_mask : (n, ceil(w / 64)) uint64
+      Zeros on entry; receives the word mask of each row (see :func:`transpose_bits`).
     """
     n = points.shape[0]
     d = points.shape[2]
     w = (n + 63) >> 6
     for t in prange(nthreads):
         for a in range(t, n, nthreads):
-            out_lo[a] = 0
-            out_hi[a] = 0
             if degenerate[a]:
                 continue
             for blk in range(a >> 6, w):
-                dot_n = 0.0
-                for c in range(d):
-                    dot_n -= normals[a, c] * blk_axis[blk, c]
-                if dot_n < blk_cos_pair[blk]:
+                if not _may_pass(a, normals, centres, radii, blk, blk_centre, blk_radius, blk_axis,
+                                 blk_cos_pair, blk_cos_dir, blk_sin_dir, cos_dir, sin_dir, d):
                     continue
-                dist2 = 0.0
-                dot_a = 0.0
-                dot_y = 0.0
-                for c in range(d):
-                    dc = blk_centre[blk, c] - centres[a, c]
-                    dist2 += dc * dc
-                    dot_a += dc * normals[a, c]
-                    dot_y += dc * blk_axis[blk, c]
-                dist = np.sqrt(dist2)
-                reach = radii[a] + blk_radius[blk]
-                if dist > reach * (1.0 + 1e-9):
-                    sin_d = reach / dist
-                    cos_d = np.sqrt(1.0 - sin_d * sin_d)
-                    if abs(dot_a) < (cos_dir * cos_d - sin_dir * sin_d) * dist:
-                        continue
-                    if blk_cos_dir[blk] > -1.5:
-                        lim = blk_cos_dir[blk] * cos_d - blk_sin_dir[blk] * sin_d
-                        if abs(dot_y) < lim * dist:
-                            continue
-                start = blk << 6
-                if start <= a:
-                    start = a + 1
-                stop = min(n, (blk + 1) << 6)
                 word = ZERO
-                for b in range(start, stop):
-                    if degenerate[b]:
+                for g in range(blk << 3, min((n + 7) >> 3, (blk + 1) << 3)):
+                    start = g << 3
+                    if start <= a:
+                        start = a + 1
+                    stop = min(n, (g + 1) << 3)
+                    if start >= stop:
                         continue
-                    dn = 0.0
-                    for c in range(d):
-                        dn -= normals[a, c] * normals[b, c]
-                    if dn < cos_pair:
+                    if not _may_pass(a, normals, centres, radii, g, grp_centre, grp_radius,
+                                     grp_axis, grp_cos_pair, grp_cos_dir, grp_sin_dir, cos_dir,
+                                     sin_dir, d):
                         continue
-                    if fc_elements(points, normals, a, b, cos2):
-                        word |= U1 << np.uint64(b & 63)
+                    if _must_pass(a, normals, centres, radii, g, grp_centre, grp_radius, grp_axis,
+                                  grp_cos_acc, grp_sin_acc, cos_acc, sin_acc, d):
+                        for b in range(start, stop):
+                            if not degenerate[b]:
+                                word |= U1 << np.uint64(b & 63)
+                        continue
+                    for b in range(start, stop):
+                        if degenerate[b]:
+                            continue
+                        dn = 0.0
+                        for c in range(d):
+                            dn -= normals[a, c] * normals[b, c]
+                        if dn < cos_pair:
+                            continue
+                        if fc_elements(points, normals, a, b, cos2):
+                            word |= U1 << np.uint64(b & 63)
                 if word != ZERO:
                     out[a, blk] = word
-                    if out_hi[a] == 0:
-                        out_lo[a] = blk
-                    out_hi[a] = blk + 1
+                    out_mask[a, blk >> 6] |= U1 << np.uint64(blk & 63)
 
 
 @njit(cache=True)
@@ -348,185 +409,227 @@ def _transpose64(x):
 
 
 @njit(parallel=True, cache=True)
-def transpose_bits(src, lo, hi, dst, dst_lo, dst_hi, nthreads):
+def transpose_bits(src, src_mask, dst, dst_mask, nthreads):
     """``dst = src^T`` for square bit matrices (n rows, w words, n <= 64 w).
 
-    ``lo`` / ``hi`` bound the non-zero words of each source row, so empty tiles are skipped;
-    ``dst_lo`` / ``dst_hi`` bound the old content of ``dst`` (cleared here) and receive bounds of
-    the new content, per block of 64 rows (words outside them are zero).
+    Word masks: bit ``k`` of row ``i``'s mask (word ``k >> 6`` of ``mask[i]``, bit ``k & 63``) is
+    set when word ``k`` of the row may be non-zero; every word whose bit is clear is zero. The rows
+    of the pair matrices are long but their partners fall into a few short runs (Morton order), so
+    the kernels visit only the masked words. ``src_mask`` skips empty 64 x 64 tiles; ``dst_mask``
+    holds the old content of ``dst`` on entry (cleared here) and receives the new masks, per block
+    of 64 rows (a superset: a tile that is non-zero somewhere sets the bit for all its rows).
+
+    Parameters
+    ----------
+    src, dst : (n, w) uint64
+    src_mask, dst_mask : (n, ceil(w / 64)) uint64
     """
     n, w = src.shape
+    mw = src_mask.shape[1]
     for t in prange(nthreads):
         for r in range(t, n, nthreads):
-            for k in range(dst_lo[r], dst_hi[r]):
-                dst[r, k] = ZERO
+            for mk in range(mw):
+                m = dst_mask[r, mk]
+                while m != ZERO:
+                    dst[r, (mk << 6) + _ctz(m)] = ZERO
+                    m &= m - U1
     tile_used = np.zeros((w, w), np.bool_)
     for t in prange(nthreads):
+        block = np.empty(64, np.uint64)
+        tiles = np.empty(mw, np.uint64)
         for xb in range(t, w, nthreads):
-            block = np.empty(64, np.uint64)
             # Source block-row xb becomes word xb of every destination row: threads write
             # different words, never the same one.
             s0 = xb << 6
             s1 = min(n, s0 + 64)
-            first = w
-            last = 0
+            for mk in range(mw):
+                tiles[mk] = ZERO
             for r in range(s0, s1):
-                if hi[r] > lo[r]:
-                    if lo[r] < first:
-                        first = lo[r]
-                    if hi[r] > last:
-                        last = hi[r]
-            for yb in range(first, last):
-                nonzero = False
-                for r in range(64):
-                    rr = s0 + r
-                    word = ZERO
-                    if rr < s1 and lo[rr] <= yb < hi[rr]:
-                        word = src[rr, yb]
-                    block[r] = word
-                    if word != ZERO:
-                        nonzero = True
-                if not nonzero:
-                    continue
-                _transpose64(block)
-                r0 = yb << 6
-                r1 = min(n, r0 + 64)
-                for r in range(r0, r1):
-                    dst[r, xb] = block[r - r0]
-                tile_used[yb, xb] = True
+                for mk in range(mw):
+                    tiles[mk] |= src_mask[r, mk]
+            for mk in range(mw):
+                m = tiles[mk]
+                while m != ZERO:
+                    yb = (mk << 6) + _ctz(m)
+                    m &= m - U1
+                    nonzero = False
+                    for r in range(64):
+                        word = ZERO
+                        if s0 + r < s1:
+                            word = src[s0 + r, yb]  # zero outside the masks
+                        block[r] = word
+                        if word != ZERO:
+                            nonzero = True
+                    if not nonzero:
+                        continue
+                    _transpose64(block)
+                    r0 = yb << 6
+                    r1 = min(n, r0 + 64)
+                    for r in range(r0, r1):
+                        dst[r, xb] = block[r - r0]
+                    tile_used[yb, xb] = True
     for t in prange(nthreads):
+        row = np.empty(mw, np.uint64)
         for yb in range(t, w, nthreads):
-            first = 0
-            last = 0
+            for mk in range(mw):
+                row[mk] = ZERO
             for xb in range(w):
                 if tile_used[yb, xb]:
-                    if last == 0:
-                        first = xb
-                    last = xb + 1
+                    row[xb >> 6] |= U1 << np.uint64(xb & 63)
             for r in range(yb << 6, min(n, (yb + 1) << 6)):
-                dst_lo[r] = first
-                dst_hi[r] = last
+                for mk in range(mw):
+                    dst_mask[r, mk] = row[mk]
 
 
 @njit(parallel=True, cache=True)
-def erode_rows(src, lo, hi, adj_ptr, adj_idx, dst, dst_lo, dst_hi, nthreads):
-    """``dst_i = src_i & AND of src_j`` over the neighbours j of i, with the non-zero word ranges.
+def erode_rows(src, src_mask, adj_ptr, adj_idx, dst, dst_mask, nthreads):
+    """``dst_i = src_i & AND of src_j`` over the neighbours j of i, with the word masks.
 
-    The neighbourhood includes ``i``: one erosion step by the closed 1-ring along the rows.
-    ``dst_lo`` / ``dst_hi`` bound the old content of ``dst`` on entry and the new one on return.
+    The neighbourhood includes ``i``: one erosion step by the closed 1-ring along the rows. Only
+    the words in the AND of the rows' masks can be non-zero. ``dst_mask`` holds the old content
+    of ``dst`` on entry and the exact masks of the new rows on return.
     """
     n, w = src.shape
+    mw = src_mask.shape[1]
     for t in prange(nthreads):
+        cand = np.empty(mw, np.uint64)
         for i in range(t, n, nthreads):
-            a = lo[i]
-            b = hi[i]
-            for q in range(adj_ptr[i], adj_ptr[i + 1]):
-                j = adj_idx[q]
-                if lo[j] > a:
-                    a = lo[j]
-                if hi[j] < b:
-                    b = hi[j]
-            for k in range(dst_lo[i], dst_hi[i]):
-                dst[i, k] = ZERO
-            new_lo = 0
-            new_hi = 0
-            for k in range(a, b):
-                word = src[i, k]
+            for mk in range(mw):
+                m = src_mask[i, mk]
                 for q in range(adj_ptr[i], adj_ptr[i + 1]):
-                    word &= src[adj_idx[q], k]
-                dst[i, k] = word
-                if word != ZERO:
-                    if new_hi == 0:
-                        new_lo = k
-                    new_hi = k + 1
-            dst_lo[i] = new_lo
-            dst_hi[i] = new_hi
+                    m &= src_mask[adj_idx[q], mk]
+                cand[mk] = m
+                old = dst_mask[i, mk]
+                while old != ZERO:
+                    dst[i, (mk << 6) + _ctz(old)] = ZERO
+                    old &= old - U1
+            for mk in range(mw):
+                m = cand[mk]
+                kept = ZERO
+                while m != ZERO:
+                    bit = _ctz(m)
+                    m &= m - U1
+                    k = (mk << 6) + bit
+                    word = src[i, k]
+                    for q in range(adj_ptr[i], adj_ptr[i + 1]):
+                        word &= src[adj_idx[q], k]
+                    if word != ZERO:
+                        dst[i, k] = word
+                        kept |= U1 << np.uint64(bit)
+                dst_mask[i, mk] = kept
 
 
 @njit(parallel=True, cache=True)
-def or_rows(dst, lo, hi, src, src_lo, src_hi, nthreads):
-    """``dst |= src`` row by row within the non-zero ranges; ``lo``/``hi`` become the union bounds."""
+def or_rows(dst, dst_mask, src, src_mask, nthreads):
+    """``dst |= src`` row by row within the masked words; ``dst_mask`` becomes the union."""
     n = dst.shape[0]
+    mw = dst_mask.shape[1]
     for t in prange(nthreads):
         for i in range(t, n, nthreads):
-            if src_hi[i] <= src_lo[i]:
-                continue
-            for k in range(src_lo[i], src_hi[i]):
-                dst[i, k] |= src[i, k]
-            if hi[i] <= lo[i]:
-                lo[i] = src_lo[i]
-                hi[i] = src_hi[i]
-            else:
-                lo[i] = min(lo[i], src_lo[i])
-                hi[i] = max(hi[i], src_hi[i])
+            for mk in range(mw):
+                m = src_mask[i, mk]
+                dst_mask[i, mk] |= m
+                while m != ZERO:
+                    k = (mk << 6) + _ctz(m)
+                    m &= m - U1
+                    dst[i, k] |= src[i, k]
 
 
 @njit(parallel=True, cache=True)
-def row_ranges(matrix, lo, hi, nthreads):
-    """Bounds ``[lo_i, hi_i)`` of the non-zero words of each row (0, 0 for an empty row)."""
+def row_masks(matrix, mask, nthreads):
+    """The exact word mask of each row of ``matrix`` (see :func:`transpose_bits`)."""
     n, w = matrix.shape
     for t in prange(nthreads):
         for i in range(t, n, nthreads):
-            a = 0
-            b = 0
+            for mk in range(mask.shape[1]):
+                mask[i, mk] = ZERO
             for k in range(w):
                 if matrix[i, k] != ZERO:
-                    if b == 0:
-                        a = k
-                    b = k + 1
-            lo[i] = a
-            hi[i] = b
+                    mask[i, k >> 6] |= U1 << np.uint64(k & 63)
+
+
+def mask_shape(n: int) -> tuple[int, int]:
+    """Shape of the word masks of an n x n bit matrix: (n, ceil(ceil(n / 64) / 64))."""
+    w = (n + 63) >> 6
+    return n, (w + 63) >> 6
 
 
 @njit(parallel=True, cache=True)
-def ball_sizes(active, h, adj_ptr, adj_idx, size_h, size_next, nthreads):
-    """|B_h(i)| and |B_{h+1}(i)| of every active element, by breadth-first search on the graph.
+def identity_rows(dst, dst_mask, sizes, nthreads):
+    """``dst = I`` (row i holds element i: the balls B_0), with its word masks; sizes = 1.
 
-    Each of the ``nthreads`` workers takes every nthreads-th element and keeps its own visit stamps
-    (the start element of the search that visited a node) and queue.
+    ``dst`` and ``dst_mask`` must be zeros on entry.
     """
-    n = active.shape[0]
+    n = dst.shape[0]
     for t in prange(nthreads):
-        stamp = np.full(n, -1, np.int64)
-        queue = np.empty(n, np.int64)
         for i in range(t, n, nthreads):
-            if not active[i]:
-                continue
-            stamp[i] = i
-            queue[0] = i
-            head = 0
-            tail = 1
-            level_end = 1
-            depth = 0
-            count_h = -1
-            while depth <= h:
-                # Expand one whole layer: afterwards the queue holds the ball of radius depth + 1.
-                while head < level_end:
-                    v = queue[head]
-                    head += 1
-                    for q in range(adj_ptr[v], adj_ptr[v + 1]):
-                        u = adj_idx[q]
-                        if stamp[u] != i:
-                            stamp[u] = i
-                            queue[tail] = u
-                            tail += 1
-                depth += 1
-                level_end = tail
-                if depth == h:
-                    count_h = tail
-                if head == tail:
-                    break  # the component is exhausted: the ball cannot grow any more
-            if h == 0:
-                count_h = 1
-            elif count_h < 0:
-                count_h = tail
-            size_h[i] = count_h
-            size_next[i] = tail
+            k = i >> 6
+            dst[i, k] = U1 << np.uint64(i & 63)
+            dst_mask[i, k >> 6] = U1 << np.uint64(k & 63)
+            sizes[i] = 1
 
 
 @njit(parallel=True, cache=True)
-def scan_pairs(pairs, lo, hi, size, order, element_key, row_count, row_key, row_i, row_j,
-               nthreads):
+def dilate_rows(src, src_mask, adj_ptr, adj_idx, dst, dst_mask, sizes, nthreads):
+    """``dst_i = src_i | OR of src_j`` over the neighbours j of i, and the new rows' sizes.
+
+    On the balls (rows B_h(i)) this gives B_{h+1}(i) = the union of B_h over the closed 1-ring:
+    the adjacency distance grows by one. ``dst_mask`` holds the old content of ``dst`` on entry
+    and the exact masks of the new rows on return; ``sizes`` receives the popcounts.
+    """
+    n, w = src.shape
+    mw = src_mask.shape[1]
+    for t in prange(nthreads):
+        cand = np.empty(mw, np.uint64)
+        for i in range(t, n, nthreads):
+            for mk in range(mw):
+                m = src_mask[i, mk]
+                for q in range(adj_ptr[i], adj_ptr[i + 1]):
+                    m |= src_mask[adj_idx[q], mk]
+                cand[mk] = m
+                old = dst_mask[i, mk]
+                while old != ZERO:
+                    dst[i, (mk << 6) + _ctz(old)] = ZERO
+                    old &= old - U1
+            count = 0
+            for mk in range(mw):
+                m = cand[mk]
+                while m != ZERO:
+                    k = (mk << 6) + _ctz(m)
+                    m &= m - U1
+                    word = src[i, k]
+                    for q in range(adj_ptr[i], adj_ptr[i + 1]):
+                        word |= src[adj_idx[q], k]
+                    dst[i, k] = word
+                    count += _popcount(word)
+                dst_mask[i, mk] = cand[mk]
+            sizes[i] = count
+
+
+@njit(cache=True)
+def word_best(size, order):
+    """Per word of 64 elements: the largest ball size and the lowest original index among the
+    elements that have it, the bound :func:`scan_pairs` skips words with.
+
+    Returns
+    -------
+    top_size, top_order : (ceil(n / 64),) int64
+    """
+    n = size.shape[0]
+    w = (n + 63) >> 6
+    top_size = np.full(w, -1, np.int64)
+    top_order = np.full(w, np.iinfo(np.int64).max, np.int64)
+    for b in range(n):
+        k = b >> 6
+        if size[b] > top_size[k] or (size[b] == top_size[k] and order[b] < top_order[k]):
+            top_size[k] = size[b]
+            top_order[k] = order[b]
+    return top_size, top_order
+
+
+@njit(parallel=True, cache=True)
+def scan_pairs(pairs, mask, size, order, top_size, top_order, element_key, row_count, row_key,
+               row_i, row_j, nthreads):
     """Per row: number of partners, best partner by (3Q desc, original i asc, original j asc).
 
     ``order`` maps the engine's element order back to the caller's indices, so that ties are broken
@@ -534,27 +637,36 @@ def scan_pairs(pairs, lo, hi, size, order, element_key, row_count, row_key, row_
 
     With N_a fixed, 3Q = 4 (N_a + N_b) - 3 |N_a - N_b| grows strictly with N_b, so the best partner
     is the one with the largest ball, and among those the lowest original index (which also gives
-    the lowest (i, j) pair): one comparison per partner instead of a quality per partner.
+    the lowest (i, j) pair): one comparison per partner instead of a quality per partner. A word
+    whose best element (``top_size``, ``top_order`` of :func:`word_best`) cannot beat the row's
+    best so far is only counted, its bits are not visited.
     """
     n = pairs.shape[0]
+    mw = mask.shape[1]
     for t in prange(nthreads):
         for a in range(t, n, nthreads):
             count = 0
             best_n = -1
             best_o = -1
-            for k in range(lo[a], hi[a]):
-                word = pairs[a, k]
-                if word == ZERO:
-                    continue
-                count += _popcount(word)
-                base = k << 6
-                while word != ZERO:
-                    b = base + _ctz(word)
-                    word &= word - U1
-                    nb = size[b]
-                    if nb > best_n or (nb == best_n and order[b] < best_o):
-                        best_n = nb
-                        best_o = order[b]
+            for mk in range(mw):
+                m = mask[a, mk]
+                while m != ZERO:
+                    k = (mk << 6) + _ctz(m)
+                    m &= m - U1
+                    word = pairs[a, k]
+                    if word == ZERO:
+                        continue
+                    count += _popcount(word)
+                    if top_size[k] < best_n or (top_size[k] == best_n and top_order[k] > best_o):
+                        continue
+                    base = k << 6
+                    while word != ZERO:
+                        b = base + _ctz(word)
+                        word &= word - U1
+                        nb = size[b]
+                        if nb > best_n or (nb == best_n and order[b] < best_o):
+                            best_n = nb
+                            best_o = order[b]
             row_count[a] = count
             if count == 0:
                 row_key[a] = -1
@@ -624,14 +736,16 @@ def reference_collect(a_ptr, a_word, a_bits, s, count):
 
 
 @njit(cache=True)
-def collect_pairs(pairs, lo, hi, order, count):
+def collect_pairs(pairs, mask, order, count):
     """The ``count`` unordered pairs of a symmetric pair matrix, in the caller's numbering, i < j."""
-    n = pairs.shape[0]
+    n, w = pairs.shape
     out_i = np.empty(count, np.int64)
     out_j = np.empty(count, np.int64)
     pos = 0
     for a in range(n):
-        for k in range(lo[a], hi[a]):
+        for k in range(w):
+            if not (mask[a, k >> 6] >> np.uint64(k & 63)) & U1:
+                continue
             word = pairs[a, k]
             while word != ZERO:
                 b = (k << 6) + _ctz(word)

@@ -539,5 +539,6 @@ def _collect(dev: Device, pairs, n: int, w: int, rows: int, count: int):
     host = np.empty((rows, w), np.uint64)
     dev.dtoh(host, pairs)
     ids = np.arange(n, dtype=np.int64)
-    return _kernels.collect_pairs(host[:n], np.zeros(n, np.int64), np.full(n, w, np.int64), ids,
-                                  count)
+    mask = np.zeros(_kernels.mask_shape(n), np.uint64)
+    _kernels.row_masks(host[:n], mask, 1)
+    return _kernels.collect_pairs(host[:n], mask, ids, count)

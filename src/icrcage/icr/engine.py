@@ -11,9 +11,12 @@ Two back-ends give exactly the same result:
 ``cpu``
   The fast engine. ``A_i^h`` is a subset of ``S_j^h`` exactly when every pair of ``B_h(i) x B_h(j)``
   is in S^0, so the level-h pair matrix is the level-(h-1) one eroded once along the rows and once
-  along the columns by the closed 1-ring; the A sets never exist. S^0 is computed with conservative
-  block pruning; rows stay bit-packed, in a locality-preserving element order (Morton order of the
-  centres) so that the partners of an element fall into short runs of words. Multi-threaded.
+  along the columns by the closed 1-ring; the A sets never exist, and the ball sizes come from
+  dilating bit rows of the balls. S^0 is decided with conservative bounds on blocks and groups of
+  elements (skip a group, set it whole, or test its pairs); rows stay bit-packed, in a
+  locality-preserving element order (Morton order of the centres within classes of normal
+  direction) so that the partners of an element fall into short runs of words, and word masks
+  let every pass visit those runs only. Multi-threaded.
 
 Results are reported in the caller's element numbering. The best ICR maximises
 ``Q(N1, N2) = (N1 + N2)(alpha - |N1 - N2| / (N1 + N2))`` with alpha = 4/3; ties go to the lowest h,
@@ -262,18 +265,28 @@ def _run_reference(el: Elements, theta_deg, cos2, threads, limit, found=None):
     return levels, element_key, saturated, t_s0
 
 
-def locality_order(centres: np.ndarray) -> np.ndarray:
-    """A locality-preserving order of points: ascending Morton (Z-order) code.
+def locality_order(centres: np.ndarray, normals: np.ndarray | None = None) -> np.ndarray:
+    """A locality-preserving order of points: ascending Morton (Z-order) code, optionally within
+    classes of normal direction.
+
+    With ``normals``, the points are first split by the signed dominant axis of their normal
+    (2 d classes, the faces of a cube map), then Morton-ordered within each class. On thin walls
+    (a cup, a can) a purely spatial order interleaves the inner and the outer wall, whose normals
+    are opposite, and the normal cones of blocks of consecutive elements become useless for the
+    S^0 bounds; the split keeps each block's normals together (measured on the YCB cup: median
+    normal-cone half-angle of groups of 8 from 94 to 11 degrees).
 
     Parameters
     ----------
     centres : (n, d) float
       Point positions, d = 2 or 3.
+    normals : (n, d) float, optional
+      Unit normals of the points.
 
     Returns
     -------
     order : (n,) int64
-      ``order[a]`` is the original index of the a-th point in Morton order (stable on ties).
+      ``order[a]`` is the original index of the a-th point (stable on ties).
     """
     centres = np.asarray(centres, dtype=np.float64)
     n, d = centres.shape
@@ -285,7 +298,12 @@ def locality_order(centres: np.ndarray) -> np.ndarray:
     for bit in range(bits - 1, -1, -1):
         for c in range(d):
             code = (code << np.uint64(1)) | ((q[:, c] >> np.uint64(bit)) & np.uint64(1))
-    return np.argsort(code, kind="stable").astype(np.int64)
+    if normals is None:
+        return np.argsort(code, kind="stable").astype(np.int64)
+    normals = np.asarray(normals, dtype=np.float64)
+    axis = np.abs(normals).argmax(axis=1)
+    normal_class = 2 * axis + (normals[np.arange(n), axis] > 0)
+    return np.lexsort((code, normal_class)).astype(np.int64)
 
 
 def _permuted(el: Elements, order: np.ndarray):
@@ -301,34 +319,108 @@ def _permuted(el: Elements, order: np.ndarray):
             np.ascontiguousarray(el.degenerate[order]), indptr, indices.astype(np.int64))
 
 
-def _block_bounds(points, normals, degenerate):
-    """Bounding spheres and normal cones of elements and of blocks of 64 consecutive elements."""
+def _group_bounds(points, normals, degenerate, size):
+    """Bounding spheres and normal cones of groups of ``size`` consecutive elements.
+
+    Returns
+    -------
+    centre : (g, d) float64
+    radius : (g,) float64
+      Covers the bounding spheres of the group's non-degenerate elements.
+    axis : (g, d) float64
+      Unit axis of the normal cone (zero where the normals cancel out).
+    half : (g,) float64
+      Half-angle of the cone in radians (pi where the axis is undefined).
+    """
     n, _, d = points.shape
-    w = (n + 63) >> 6
+    groups = -(-n // size)
     centres = points.mean(axis=1)
     radii = np.sqrt(((points - centres[:, None, :]) ** 2).sum(axis=2)).max(axis=1)
-    pad = w * 64 - n
-    good = np.r_[~degenerate, np.zeros(pad, bool)].reshape(w, 64)
-    c = np.r_[centres, np.zeros((pad, d))].reshape(w, 64, d)
-    r = np.r_[radii, np.zeros(pad)].reshape(w, 64)
-    nrm = np.r_[normals, np.zeros((pad, d))].reshape(w, 64, d)
+    pad = groups * size - n
+    good = np.r_[~degenerate, np.zeros(pad, bool)].reshape(groups, size)
+    c = np.r_[centres, np.zeros((pad, d))].reshape(groups, size, d)
+    r = np.r_[radii, np.zeros(pad)].reshape(groups, size)
+    nrm = np.r_[normals, np.zeros((pad, d))].reshape(groups, size, d)
     count = np.maximum(good.sum(axis=1), 1)
-    blk_centre = (c * good[..., None]).sum(axis=1) / count[:, None]
-    dist = np.sqrt(((c - blk_centre[:, None, :]) ** 2).sum(axis=2)) + r
-    blk_radius = np.where(good, dist, 0.0).max(axis=1)
+    centre = (c * good[..., None]).sum(axis=1) / count[:, None]
+    dist = np.sqrt(((c - centre[:, None, :]) ** 2).sum(axis=2)) + r
+    radius = np.where(good, dist, 0.0).max(axis=1)
     axis = (nrm * good[..., None]).sum(axis=1)
     length = np.sqrt((axis * axis).sum(axis=1))
     ok = length > 1e-6
-    blk_axis = np.where(ok[:, None], axis / np.where(ok, length, 1.0)[:, None], 0.0)
-    cosines = np.clip((nrm * blk_axis[:, None, :]).sum(axis=2), -1.0, 1.0)
-    half = np.where(good, np.arccos(cosines), 0.0).max(axis=1)
-    blk_half = np.where(ok, half, np.pi)
-    return (np.ascontiguousarray(centres), radii, np.ascontiguousarray(blk_centre), blk_radius,
-            np.ascontiguousarray(blk_axis), blk_half)
+    axis = np.where(ok[:, None], axis / np.where(ok, length, 1.0)[:, None], 0.0)
+    cosines = np.clip((nrm * axis[:, None, :]).sum(axis=2), -1.0, 1.0)
+    half = np.where(ok, np.where(good, np.arccos(cosines), 0.0).max(axis=1), np.pi)
+    return np.ascontiguousarray(centre), radius, np.ascontiguousarray(axis), half
 
 
-#: Angular safety margin of the S^0 pruning (radians): far above float64 rounding of the bounds.
+def _reject_bounds(half, theta):
+    """cos(2 theta + beta), cos and sin of theta + beta per group; -2 where no test applies."""
+    pair_angle = 2.0 * theta + half
+    dir_angle = theta + half
+    cos_pair = np.where(pair_angle < math.pi, np.cos(np.minimum(pair_angle, math.pi)), -2.0)
+    cos_dir = np.where(dir_angle < 0.5 * math.pi, np.cos(dir_angle), -2.0)
+    sin_dir = np.sin(np.minimum(dir_angle, 0.5 * math.pi))
+    return cos_pair, cos_dir, sin_dir
+
+
+#: Angular safety margin of the S^0 bounds tests (radians): far above float64 rounding of them.
 PRUNE_MARGIN = 1e-6
+
+
+def stable_pairs_cpu(points, normals, degenerate, theta_deg, cos2, threads):
+    """S^0 of the ``cpu`` back-end, in the order the elements are given.
+
+    Parameters
+    ----------
+    points : (n, k, d) float64
+      Extreme points.
+    normals : (n, d) float64
+    degenerate : (n,) bool
+    theta_deg, cos2 : float
+      Friction-cone half-angle (degrees) and cos^2 of it.
+    threads : int
+
+    Returns
+    -------
+    pairs : (n, ceil(n / 64)) uint64
+      Bit-packed S^0 (symmetric, empty diagonal).
+    mask : (n, ceil(ceil(n / 64) / 64)) uint64
+      Word masks of its rows (supersets, see :func:`_kernels.transpose_bits`).
+    scratch, scratch_mask :
+      A second matrix of the same shape and its masks, free for reuse.
+    """
+    from . import _kernels as k
+
+    n = points.shape[0]
+    centres = points.mean(axis=1)
+    radii = np.sqrt(((points - centres[:, None, :]) ** 2).sum(axis=2)).max(axis=1)
+    b_centre, b_radius, b_axis, b_half = _group_bounds(points, normals, degenerate, 64)
+    g_centre, g_radius, g_axis, g_half = _group_bounds(points, normals, degenerate, 8)
+    theta = math.radians(theta_deg) + PRUNE_MARGIN
+    theta_acc = math.radians(theta_deg) - PRUNE_MARGIN
+    b_cos_pair, b_cos_dir, b_sin_dir = _reject_bounds(b_half, theta)
+    g_cos_pair, g_cos_dir, g_sin_dir = _reject_bounds(g_half, theta)
+    g_acc = theta_acc - g_half
+    g_cos_acc = np.where(g_acc > 0.0, np.cos(g_acc), -2.0)
+    g_sin_acc = np.where(g_acc > 0.0, np.sin(np.maximum(g_acc, 0.0)), 0.0)
+    cos_pair = math.cos(2.0 * theta) if 2.0 * theta < math.pi else -2.0
+    w = (n + 63) >> 6
+    # np.zeros maps zeroed pages lazily: rows' empty words are never touched.
+    upper = np.zeros((n, w), np.uint64)
+    # Word masks (k.transpose_bits): the partners of an element fall into a few short runs of
+    # words, so every pass visits those words only.
+    mask, s_mask = np.zeros(k.mask_shape(n), np.uint64), np.zeros(k.mask_shape(n), np.uint64)
+    k.s0_upper_pruned(points, normals, degenerate, centres, radii, cos2, b_centre, b_radius,
+                      b_axis, b_cos_pair, b_cos_dir, b_sin_dir, g_centre, g_radius, g_axis,
+                      g_cos_pair, g_cos_dir, g_sin_dir, g_cos_acc, g_sin_acc, math.cos(theta),
+                      math.sin(theta), math.cos(theta_acc), math.sin(theta_acc), cos_pair, upper,
+                      s_mask, threads)
+    # S^0 = U | U^T; the masks stay valid (supersets), the first erosion makes them exact.
+    pairs = np.zeros((n, w), np.uint64)
+    k.transpose_bits(upper, s_mask, pairs, mask, threads)
+    k.or_rows(pairs, mask, upper, s_mask, threads)
+    return pairs, mask, upper, s_mask
 
 
 def _run_cpu(el: Elements, theta_deg, cos2, threads, limit, found=None):
@@ -336,43 +428,30 @@ def _run_cpu(el: Elements, theta_deg, cos2, threads, limit, found=None):
 
     t0 = time.perf_counter()
     n = el.n
-    order = locality_order(el.centres)
-    points, normals, degenerate, adj_ptr, adj_idx = _permuted(el, order)
-    centres, radii, b_centre, b_radius, b_axis, b_half = _block_bounds(points, normals, degenerate)
-    theta = math.radians(theta_deg) + PRUNE_MARGIN
-    pair_angle = 2.0 * theta + b_half
-    dir_angle = theta + b_half
-    b_cos_pair = np.where(pair_angle < math.pi, np.cos(np.minimum(pair_angle, math.pi)), -2.0)
-    b_cos_dir = np.where(dir_angle < 0.5 * math.pi, np.cos(dir_angle), -2.0)
-    b_sin_dir = np.sin(np.minimum(dir_angle, 0.5 * math.pi))
-    cos_pair = math.cos(2.0 * theta) if 2.0 * theta < math.pi else -2.0
     w = (n + 63) >> 6
-    # np.zeros maps zeroed pages lazily: rows' empty words are never touched.
-    upper = np.zeros((n, w), np.uint64)
-    lo, hi = np.zeros(n, np.int64), np.zeros(n, np.int64)
-    s_lo, s_hi = np.zeros(n, np.int64), np.zeros(n, np.int64)
-    k.s0_upper_pruned(points, normals, degenerate, centres, radii, cos2, b_centre, b_radius,
-                      b_axis, b_cos_pair, b_cos_dir, b_sin_dir, math.cos(theta), math.sin(theta),
-                      cos_pair, upper, s_lo, s_hi, threads)
-    # S^0 = U | U^T; the bounds stay valid (zero outside), the first erosion tightens them.
-    pairs = np.zeros((n, w), np.uint64)
-    k.transpose_bits(upper, s_lo, s_hi, pairs, lo, hi, threads)
-    k.or_rows(pairs, lo, hi, upper, s_lo, s_hi, threads)
-    scratch = upper  # reused as the second buffer of the erosion; s_lo, s_hi bound its content
+    order = locality_order(el.centres, el.normals)
+    points, normals, degenerate, adj_ptr, adj_idx = _permuted(el, order)
+    pairs, mask, scratch, s_mask = stable_pairs_cpu(points, normals, degenerate, theta_deg, cos2,
+                                                    threads)
     t_s0 = time.perf_counter() - t0
 
     element_key = np.full(n, -1, np.int64)
+    # The balls B_h(i) as bit rows too (local: a few words each), grown by dilation per level.
+    balls, balls_next = np.zeros((n, w), np.uint64), np.zeros((n, w), np.uint64)
+    b_mask, b_mask_next = np.zeros(k.mask_shape(n), np.uint64), np.zeros(k.mask_shape(n), np.uint64)
     size_h, size_next = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    k.identity_rows(balls, b_mask, size_h, threads)
     row_count, row_key = np.zeros(n, np.int64), np.zeros(n, np.int64)
     row_i, row_j = np.zeros(n, np.int64), np.zeros(n, np.int64)
     inv = np.empty_like(order)
     inv[order] = np.arange(n)
     levels, saturated, h = [], False, 0
     while h < limit:
-        active = hi > lo
-        k.ball_sizes(active, h, adj_ptr, adj_idx, size_h, size_next, threads)
-        k.scan_pairs(pairs, lo, hi, size_h, order, element_key, row_count, row_key, row_i, row_j,
-                     threads)
+        active = mask.any(axis=1)
+        k.dilate_rows(balls, b_mask, adj_ptr, adj_idx, balls_next, b_mask_next, size_next, threads)
+        top_size, top_order = k.word_best(size_h, order)
+        k.scan_pairs(pairs, mask, size_h, order, top_size, top_order, element_key, row_count,
+                     row_key, row_i, row_j, threads)
         count = int(row_count.sum()) // 2
         if count == 0:
             break
@@ -383,15 +462,18 @@ def _run_cpu(el: Elements, theta_deg, cos2, threads, limit, found=None):
         _log_level(h, count, key)
         levels.append(_level_record(h, count, key, i, j, size_h[inv[i]], size_h[inv[j]]))
         if found is not None:
-            found.append(k.collect_pairs(pairs, lo, hi, order, count))
+            found.append(k.collect_pairs(pairs, mask, order, count))
         if np.array_equal(size_next[active], size_h[active]):
             saturated = True
             break
         # P_{h+1} = E (E P_h)^T, E = erosion of the rows by the closed 1-ring.
-        k.erode_rows(pairs, lo, hi, adj_ptr, adj_idx, scratch, s_lo, s_hi, threads)
-        k.transpose_bits(scratch, s_lo, s_hi, pairs, lo, hi, threads)
-        k.erode_rows(pairs, lo, hi, adj_ptr, adj_idx, scratch, s_lo, s_hi, threads)
+        k.erode_rows(pairs, mask, adj_ptr, adj_idx, scratch, s_mask, threads)
+        k.transpose_bits(scratch, s_mask, pairs, mask, threads)
+        k.erode_rows(pairs, mask, adj_ptr, adj_idx, scratch, s_mask, threads)
         pairs, scratch = scratch, pairs
-        lo, hi, s_lo, s_hi = s_lo, s_hi, lo, hi
+        mask, s_mask = s_mask, mask
+        balls, balls_next = balls_next, balls
+        b_mask, b_mask_next = b_mask_next, b_mask
+        size_h, size_next = size_next, size_h
         h += 1
     return levels, element_key, saturated, t_s0
