@@ -117,12 +117,3 @@ def test_parse_args():
     assert overrides == ["mesh.target_faces=10", "~mesh.objects.cube"]
 
 
-def test_fallback_config_without_icrcage_config():
-    cfg = cli._fallback_config(["mesh.target_faces=100", "~mesh.objects.cube",
-                                "mesh.folders=[a, b]", "mesh.objects.sphere.remesh=true",
-                                "+mesh.cloud.depth=6"])
-    assert cfg["target_faces"] == 100 and "cube" not in cfg["objects"]
-    assert cfg["folders"] == ["a", "b"] and cfg["objects"]["sphere"]["remesh"] is True
-    assert cfg["cloud"]["depth"] == 6
-    with pytest.raises(UserError, match="only mesh"):
-        cli._fallback_config(["icr.thetas=[10]"])

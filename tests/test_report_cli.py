@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
 
 import numpy as np
 import pandas as pd
@@ -13,12 +12,6 @@ import trimesh
 from icrcage.report import cli
 from test_report_figures import png_size, write_icr_dir
 from test_report_tables import write_summary
-
-
-@pytest.fixture
-def no_hydra(monkeypatch):
-    """Make ``import icrcage.config`` fail: the CLI falls back to defaults + report.* overrides."""
-    monkeypatch.setitem(sys.modules, "icrcage.config", None)
 
 
 def one_error_line(capsys) -> str:
@@ -51,20 +44,13 @@ def test_tables_cli_hydra_override(tmp_path):
     assert len(pd.read_csv(out / "table1.csv")) == 0
 
 
-def test_tables_cli_fallback_overrides(tmp_path, no_hydra):
+def test_tables_cli_title_override_and_other_sections(tmp_path):
     root, out = tmp_path / "icr", tmp_path / "tables"
     write_summary(root, "sphere_s", 20, "reference-t1")
     code = cli.main(["tables", "--summaries", str(root), "--out", str(out),
                      "report.tables.table2.title=Spheres", "icr.thetas=[10]"])
     assert code == 0
     assert (out / "table2.md").read_text().startswith("# Table 2 (regenerated): Spheres")
-
-
-def test_apply_overrides_parses_values():
-    section = cli._apply_overrides(["report.figures.dpi=150", "report.analogues.banana=null",
-                                    "++report.tables.table2.objects=[a,b]", "mesh.x=1"])
-    assert section == {"figures": {"dpi": 150}, "analogues": {"banana": None},
-                       "tables": {"table2": {"objects": ["a", "b"]}}}
 
 
 def test_tables_cli_bad_inputs(tmp_path, capsys):

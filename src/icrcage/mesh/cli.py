@@ -11,7 +11,6 @@
 
 from __future__ import annotations
 
-import copy
 import logging
 import sys
 
@@ -67,66 +66,11 @@ def parse_args(argv: list[str]) -> tuple[list[str] | None, str | None, list[str]
     return objects, out, overrides, quiet
 
 
-def _set_path(tree: dict, dotted: str, value, delete: bool) -> None:
-    keys = dotted.split(".")
-    node = tree
-    for key in keys[:-1]:
-        child = node.get(key)
-        if not isinstance(child, dict):
-            child = node[key] = {}
-        node = child
-    if delete:
-        node.pop(keys[-1], None)
-    else:
-        node[keys[-1]] = value
-
-
-def _parse_value(text: str):
-    try:
-        import yaml
-    except ImportError:
-        return text
-    try:
-        return yaml.safe_load(text) if text != "" else ""
-    except yaml.YAMLError:
-        return text
-
-
-def _fallback_config(overrides: list[str]) -> dict:
-    """The ``mesh`` defaults with ``mesh.*`` overrides applied, for when icrcage.config is absent."""
-    from icrcage.mesh.sources import DEFAULT_CONFIG
-
-    cfg = copy.deepcopy(DEFAULT_CONFIG)
-    for item in overrides:
-        delete = item.startswith("~")
-        key, _, value = item.lstrip("~+").partition("=")
-        if not key.startswith("mesh."):
-            raise UserError(f"{item}: only mesh.* overrides work without icrcage.config")
-        _set_path(cfg, key[len("mesh."):], _parse_value(value), delete)
-    return cfg
-
-
 def mesh_config(overrides: list[str]) -> dict:
-    """The ``mesh`` section after ``overrides``, composed by ``icrcage.config`` when present."""
-    try:
-        from icrcage import config
-    except ModuleNotFoundError as exc:
-        if exc.name not in ("icrcage.config",):
-            raise
-        return _fallback_config(overrides)
-    try:
-        cfg = config.compose(list(overrides))
-    except UserError:
-        raise
-    except Exception as exc:  # Hydra's and OmegaConf's own errors are the user's overrides
-        if type(exc).__module__.split(".")[0] in ("hydra", "omegaconf"):
-            raise UserError(f"bad override ({' '.join(str(exc).split())})") from None
-        raise
-    stage = getattr(config, "stage", None)
-    mesh_cfg = stage(cfg, "mesh") if stage is not None else cfg.get("mesh")
-    if not isinstance(mesh_cfg, dict):
-        raise UserError("the config has no mesh section")
-    return mesh_cfg
+    """The ``mesh`` section of the config tree after ``overrides`` (Hydra, :mod:`icrcage.config`)."""
+    from icrcage import config
+
+    return config.stage(config.compose(list(overrides)), "mesh")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -14,7 +14,7 @@ import argparse
 import logging
 import sys
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Sequence
 
 from icrcage.errors import UserError
 from icrcage.report.published import report_cfg
@@ -22,48 +22,14 @@ from icrcage.report.published import report_cfg
 log = logging.getLogger("icrcage.report")
 
 
-def _parse_value(text: str) -> Any:
-    try:
-        import yaml
-    except ImportError:  # pragma: no cover - PyYAML comes with hydra-core
-        return text
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError:
-        return text
-
-
-def _apply_overrides(overrides: Sequence[str]) -> dict[str, Any]:
-    """``report.a.b=value`` overrides as a nested dict of the report section (without Hydra)."""
-    section: dict[str, Any] = {}
-    for item in overrides:
-        key, _, value = item.partition("=")
-        parts = key.strip().lstrip("+~").split(".")
-        if parts[0] != "report" or len(parts) < 2:
-            log.debug("override %r is not for the report section; ignored", item)
-            continue
-        node = section
-        for part in parts[1:-1]:
-            node = node.setdefault(part, {})
-        node[parts[-1]] = _parse_value(value)
-    return section
-
-
-def load_cfg(overrides: Sequence[str]) -> dict[str, Any]:
+def load_cfg(overrides: Sequence[str]) -> dict:
     """The effective report settings for these ``key=value`` overrides."""
     for item in overrides:
         if "=" not in item or item.startswith("="):
             raise UserError(f"{item!r}: expected a config override key=value")
-    try:
-        from icrcage.config import compose, stage
-    except ImportError:  # config module not available: defaults plus the report.* overrides
-        return report_cfg(_apply_overrides(overrides))
-    cfg = compose(list(overrides))
-    try:
-        section = stage(cfg, "report")
-    except KeyError:
-        section = {}
-    return report_cfg(section or {})
+    from icrcage.config import compose, stage
+
+    return report_cfg(stage(compose(list(overrides)), "report"))
 
 
 def _setup_logging() -> None:
