@@ -320,10 +320,9 @@ def compute_features(polygon, contacts: Contacts, settings: FeatureSettings | No
     free_pos = free_rays(polygon, P, N, R, d_o)                 # along r_k: approach from r_k
     free_neg = free_rays(polygon, P, N, -R, d_o)                # along -r_k
     blocked = ~free_neg                                         # object moving along r_k is blocked
-    union = (blocked[i] | blocked[j]).sum(axis=1)
-    inter = (blocked[i] & blocked[j]).sum(axis=1)
+    f_lm = linear_mobility((blocked[i] | blocked[j]).sum(axis=1),
+                           (blocked[i] & blocked[j]).sum(axis=1), s.directions)
     nd = float(s.directions)
-    f_lm = 0.9 * (2.0 / nd) * np.maximum(0.0, union - nd / 2.0) + 0.1 * inter / nd
     approach = np.maximum(0.0, free_pos * (N @ R.T)).sum(axis=1)  # (n,)
     f_a = (approach[i] + approach[j]) / nd
 
@@ -345,6 +344,27 @@ def compute_features(polygon, contacts: Contacts, settings: FeatureSettings | No
            "f_is": f_is, "f_id": f_id}
     # Rounding can put a perfect grasp at 1 + 1e-16: every feature is clipped to [0, 1].
     return {"i": i, "j": j, **{k: np.clip(v, 0.0, 1.0) for k, v in out.items()}}
+
+
+def linear_mobility(union, inter, directions: int):
+    """f_lm from the blocked-direction counts of grasps (§4.4).
+
+    Parameters
+    ----------
+    union, inter : (m,) int (or scalars)
+      Directions blocked by either contact, by both.
+    directions : int
+      N_d.
+
+    Returns
+    -------
+    f_lm : (m,) float64
+      ``0.9 (2 / N_d) max(0, |R_1 u R_2| - N_d / 2) + 0.1 |R_1 n R_2| / N_d``.
+    """
+    nd = float(directions)
+    union = np.asarray(union, dtype=np.float64)
+    inter = np.asarray(inter, dtype=np.float64)
+    return 0.9 * (2.0 / nd) * np.maximum(0.0, union - nd / 2.0) + 0.1 * inter / nd
 
 
 def linear_mobility_sets(polygon, contacts: Contacts, settings: FeatureSettings,

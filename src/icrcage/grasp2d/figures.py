@@ -136,7 +136,7 @@ def mobility_figure(objects: dict, section: dict, path: Path, dpi: int = 100) ->
     import shapely
 
     from .contacts import contact_points
-    from .features import linear_mobility_sets, unit_directions
+    from .features import linear_mobility, linear_mobility_sets, unit_directions
     from .objects import check_polygon, rotate
     from .stage import settings_of
 
@@ -173,7 +173,7 @@ def mobility_figure(objects: dict, section: dict, path: Path, dpi: int = 100) ->
         union = int((count > 0).sum())
         inter = int((count == 2).sum())
         nd = settings.directions
-        f_lm = 0.9 * (2 / nd) * max(0, union - nd / 2) + 0.1 * inter / nd
+        f_lm = float(linear_mobility(union, inter, nd))
         title = f"{obj.name}" + (f" turned {turn:g} deg" if turn else "")
         ax.set_title(f"{title}, grasp ({a}, {b})\nblocked by 2: {inter}, by 1: {union - inter}, "
                      f"free: {nd - union}; f_lm = {f_lm:.3f}", fontsize=8)

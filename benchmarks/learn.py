@@ -1,0 +1,120 @@
+"""Benchmark of Table 6: the 14 network structures x 10 folds on D_S of the paper experiment.
+
+Builds the paper experiment's feature table once (``icrcage features``, figures off), then runs
+the Table 6 jobs — one ``learn_cv`` job per structure on D_S, 50 generations + 250 L-BFGS
+iterations, one torch thread each — through Snakemake with ``--cores`` cores (default 2), as the
+pipeline does, MLflow tracking on (a private SQLite store), ``--runs`` times (median reported,
+default 3). Prints and writes ``results/benchmarks/learn.json`` and ``.md``: wall time per run, the
+median, the target (10 minutes on 2 cores), and the mean CV correlation and RMSE of every structure
+of the last run (the target: the best structure >= 0.95).
+
+    python benchmarks/learn.py                      # 3 runs, 2 cores
+    python benchmarks/learn.py --runs 1 --structures N_t1 N_t20d --folds 3   # a smaller check
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+TARGET_S = 600.0
+STRUCTURES = ["N_t1", "N_t3", "N_t5", "N_t11", "N_t5d", "N_t10d", "N_t20d",
+              "N_m1", "N_m3", "N_m5", "N_m11", "N_m5d", "N_m10d", "N_m20d"]
+
+
+def env() -> dict[str, str]:
+    e = {k: v for k, v in os.environ.items()
+         if k not in ("MLFLOW_TRACKING_URI", "ICRCAGE_PARENT_RUN_ID", "ICRCAGE_TRACKING",
+                      "ICRCAGE_MLFLOW_ARTIFACTS", "ICRCAGE_CONFIG_DIR", "SNAKEMAKE_PROFILE")}
+    e["PATH"] = f"{BIN}{os.pathsep}{e.get('PATH', '')}"
+    return e
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--cores", type=int, default=2)
+    ap.add_argument("--structures", nargs="+", default=STRUCTURES)
+    ap.add_argument("--folds", type=int, default=10)
+    ap.add_argument("--out", default=str(REPO / "results" / "benchmarks"))
+    args = ap.parse_args()
+
+    work = Path(tempfile.mkdtemp(prefix="icrcage-bench-learn-"))
+    for name in ("Snakefile", "config", "workflow", "profiles"):
+        src = REPO / name
+        (shutil.copytree if src.is_dir() else shutil.copy2)(src, work / name)
+    overrides = (f"learn.folds={args.folds} "
+                 f"'learn.structures=[{','.join(args.structures)}]' "
+                 f"learn.best={args.structures[-1] if 'N_t20d' not in args.structures else 'N_t20d'}")
+    targets = [f"results/learn/cv/D_S/{s}/cv.json" for s in args.structures]
+    # the feature table first (not timed)
+    t0 = time.perf_counter()
+    res = subprocess.run([str(BIN / "snakemake"), "results/features/features.parquet", "--cores",
+                          str(args.cores), "--config", f"overrides={overrides}"],
+                         cwd=work, env=env(), capture_output=True, text=True)
+    if res.returncode != 0:
+        print(res.stdout[-3000:], res.stderr[-5000:])
+        return 1
+    print(f"feature table: {time.perf_counter() - t0:.1f} s", flush=True)
+    walls = []
+    for k in range(args.runs):
+        shutil.rmtree(work / "results" / "learn", ignore_errors=True)
+        t0 = time.perf_counter()
+        res = subprocess.run([str(BIN / "snakemake"), *targets, "--cores", str(args.cores),
+                              "--config", f"overrides={overrides}"],
+                             cwd=work, env=env(), capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        if res.returncode != 0:
+            print(res.stdout[-3000:], res.stderr[-5000:])
+            return 1
+        walls.append(wall)
+        print(f"run {k + 1}/{args.runs}: {wall:.1f} s", flush=True)
+    rows = []
+    for s in args.structures:
+        cv = json.loads((work / "results" / "learn" / "cv" / "D_S" / s / "cv.json").read_text())
+        sm = cv["summary"]
+        fit = [f["fit_s"] for f in cv["per_fold"]]
+        rows.append({"structure": s, "rows": cv["rows"], "rmse_mean": sm["rmse_mean"],
+                     "correlation_mean": sm["correlation_mean"],
+                     "correlation_std": sm["correlation_std"],
+                     "fit_s_mean": statistics.mean(fit)})
+    median = statistics.median(walls)
+    best = max(rows, key=lambda r: r["correlation_mean"])
+    report = {
+        "machine": f"{platform.node()} {platform.processor() or platform.machine()}, "
+                   f"{os.cpu_count()} CPUs visible, --cores {args.cores}",
+        "structures": len(args.structures), "folds": args.folds, "walls_s": walls,
+        "median_s": median, "target_s": TARGET_S, "meets_target": median <= TARGET_S,
+        "best_structure": best["structure"], "best_correlation": best["correlation_mean"],
+        "per_structure": rows,
+    }
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "learn.json").write_text(json.dumps(report, indent=1))
+    lines = [f"# Table 6 benchmark: {len(args.structures)} structures x {args.folds} folds on D_S", "",
+             f"- machine: {report['machine']}",
+             f"- wall per run (s): {', '.join(f'{w:.1f}' for w in walls)}; median {median:.1f} s "
+             f"(target {TARGET_S:.0f} s: {'met' if median <= TARGET_S else 'MISSED'})", "",
+             "| structure | rows | mean test RMSE | mean correlation | sd | mean fit (s) |",
+             "|---|---:|---:|---:|---:|---:|"]
+    lines += [f"| {r['structure']} | {r['rows']} | {r['rmse_mean']:.4f} | {r['correlation_mean']:.4f} | "
+              f"{r['correlation_std']:.4f} | {r['fit_s_mean']:.2f} |" for r in rows]
+    (out / "learn.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    shutil.rmtree(work, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,120 @@
+"""The learning stage's steps on a small synthetic feature table: the ablation drops exactly one
+feature per run, f_pc enters only where it is complete, reruns give the same metrics, the tables
+are written beside the published values, and impossible config values stop in one line."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from icrcage.errors import UserError
+from icrcage.learn import stage
+
+FEATURES8 = ["f_fc", "f_hfc", "f_lm", "f_a", "f_oc", "f_c", "f_is", "f_id"]
+SECTION = {"structures": ["N_t1", "N_t5d"], "best": "N_t5d", "folds": 3, "seed": 0,
+           "train": {"generations": 3, "population": 6, "iterations": 15, "fitness_rows": 64},
+           "ablation": {"enabled": True, "features": None}}
+FEATURES_SECTION = {"labels": {"synthetic": True, "files": []}}
+
+
+@pytest.fixture(scope="module")
+def feature_table(tmp_path_factory):
+    rng = np.random.default_rng(0)
+    n = 90
+    t = pd.DataFrame({"object": ["a"] * n, "kind": ["known"] * n, "i": np.arange(n),
+                      "j": np.arange(n) + 1})
+    for f in FEATURES8:
+        t[f] = rng.uniform(0, 1, n)
+    t["f_pc"] = rng.uniform(0, 1, n)
+    t.loc[5, "f_pc"] = np.nan  # not computed for one grasp: f_pc is left out of D_S
+    t["label_D_S"] = np.clip(0.6 * t["f_lm"] + 0.3 * t["f_oc"] + 0.05, 0, 1)
+    t.loc[n - 10:, "label_D_S"] = np.nan  # unlabelled rows
+    path = tmp_path_factory.mktemp("learn") / "features.parquet"
+    t.to_parquet(path)
+    return path
+
+
+def test_ablation_drops_exactly_one_feature_per_run(feature_table, tmp_path):
+    section = {**SECTION, "out_dir": str(tmp_path)}
+    full = stage.run_cv(section, FEATURES_SECTION, feature_table, "D_S", "N_t5d",
+                        tracking={"enabled": False})
+    assert full["features"] == FEATURES8 and full["left_out"] == ["f_pc"]
+    assert full["rows"] == 80
+    for f in stage.ablation_features(section, cage_enabled=False):
+        r = stage.run_cv(section, FEATURES_SECTION, feature_table, "D_S", "N_t5d", drop=f,
+                         tracking={"enabled": False})
+        assert r["features"] == [g for g in FEATURES8 if g != f]
+        assert set(full["features"]) - set(r["features"]) == {f}
+        folder = stage.cv_dir(section, "D_S", "N_t5d", drop=f)
+        assert folder.name == f"without_{f}"
+        assert json.loads((folder / "cv.json").read_text())["drop"] == f
+    # f_pc joins the ablation with the cage stage; D_S does not use it, so that run is skipped
+    assert stage.ablation_features(section, cage_enabled=True)[-1] == "f_pc"
+    r = stage.run_cv(section, FEATURES_SECTION, feature_table, "D_S", "N_t5d", drop="f_pc",
+                     tracking={"enabled": False})
+    assert "skipped" in r
+
+
+def test_same_seed_same_metrics_and_out_of_fold_predictions(feature_table, tmp_path):
+    a = stage.run_cv({**SECTION, "out_dir": str(tmp_path / "a")}, FEATURES_SECTION, feature_table,
+                     "D_S", "N_t1", tracking={"enabled": False})
+    b = stage.run_cv({**SECTION, "out_dir": str(tmp_path / "b")}, FEATURES_SECTION, feature_table,
+                     "D_S", "N_t1", tracking={"enabled": False})
+    assert a["summary"] == b["summary"] and a["per_fold"][0]["rmse"] == b["per_fold"][0]["rmse"]
+    oof = pd.read_parquet(tmp_path / "a" / "cv" / "D_S" / "N_t1" / "oof.parquet")
+    assert len(oof) == 80 and sorted(oof["fold"].unique()) == [0, 1, 2]
+    assert oof["prediction"].notna().all()
+
+
+def test_tables_beside_published_values(feature_table, tmp_path):
+    section = {**SECTION, "out_dir": str(tmp_path / "learn"), "tables_dir": str(tmp_path / "t"),
+               "figures_dir": str(tmp_path / "f"), "ablation": {"enabled": True, "features": ["f_lm"]}}
+    off = {"enabled": False}
+    for s in SECTION["structures"]:
+        stage.run_cv(section, FEATURES_SECTION, feature_table, "D_S", s, tracking=off)
+    stage.run_cv(section, FEATURES_SECTION, feature_table, "D_S", "N_t5d", drop="f_lm", tracking=off)
+    stage.run_predict(section, FEATURES_SECTION, feature_table, "D_S", tracking=off)
+    written = stage.run_tables(section, FEATURES_SECTION, feature_table, tracking=off)
+    names = sorted(p.name for p in written)
+    assert names == sorted(["table6.csv", "table6.md", "table7.csv", "table7.md", "table11.csv",
+                            "table11.md", "compare_D_S_vs_P_D_S.csv", "compare_D_S_vs_P_D_S.md",
+                            "fig18_training_loss.png", "fig17_class_histogram.png"])
+    assert sorted(str(p) for p in written if p.suffix != ".png") == sorted(
+        stage.table_files(section, FEATURES_SECTION))
+    t6 = pd.read_csv(tmp_path / "t" / "table6.csv")
+    assert t6.loc[t6.network == "N_t1", "published_correlation"].item() == pytest.approx(0.951281)
+    t11 = pd.read_csv(tmp_path / "t" / "table11.csv")
+    row = t11.iloc[0]
+    assert row["change_pct"] == pytest.approx(100 * (row.rmse_without - row.rmse_full) / row.rmse_full)
+    assert row["published_change_pct"] == pytest.approx(30.71)
+    pred = pd.read_parquet(tmp_path / "learn" / "predictions" / "D_S.parquet")
+    assert len(pred) == 90 and pred["prediction"].between(0, 1).all()
+
+
+@pytest.mark.parametrize("key,value,message", [
+    ("folds", 1, "learn.folds=1: must be an integer >= 2"),
+    ("best", "N_m20d", "learn.best=N_m20d: must be one of learn.structures"),
+    ("structures", ["N_t7"], "unknown network structure 'N_t7'"),
+    ("threads", 0, "learn.threads=0: must be an integer >= 1"),
+])
+def test_impossible_values_are_one_line_errors(key, value, message):
+    with pytest.raises(UserError, match=message.replace("[", r"\[")) as exc:
+        stage.check_section({**SECTION, key: value})
+    assert "\n" not in str(exc.value)
+
+
+def test_cli_impossible_value_is_one_line(tmp_path):
+    res = subprocess.run([sys.executable, "-m", "icrcage.cli", "learn", "cv", "--dataset", "D_S",
+                          "--structure", "N_t1", "learn.train.iterations=-3"],
+                         capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert res.returncode == 2
+    assert res.stderr.strip().splitlines()[-1] == (
+        "error: learn.train.iterations=-3: must be an integer >= 0")
+    assert "Traceback" not in res.stderr
+    res = subprocess.run([sys.executable, "-m", "icrcage.cli", "learn", "cv", "--dataset", "D_x",
+                          "--structure", "N_t1", f"features.out_dir={tmp_path}"],
+                         capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert res.returncode == 2 and res.stderr.strip().startswith("error: ")
