@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import logging
 import sys
-from pathlib import Path
 
 from icrcage.errors import UserError
 
@@ -37,36 +36,11 @@ def parse_args(argv: list[str]) -> tuple[list[str], bool]:
     return overrides, quiet
 
 
-def _tree_has_features(config_dir: Path) -> bool:
-    """Whether config.yaml's defaults list already names the features group."""
-    import yaml
-
-    try:
-        data = yaml.safe_load((config_dir / "config.yaml").read_text(encoding="utf-8")) or {}
-    except (OSError, yaml.YAMLError):
-        return True  # let compose report the problem
-    for item in data.get("defaults") or []:
-        key = next(iter(item)) if isinstance(item, dict) else str(item)
-        if str(key).lstrip("+/").split("@")[0] in ("features", "override /features"):
-            return True
-    return False
-
-
 def compose_config(overrides: list[str]) -> dict:
-    """The whole tree after ``overrides``, with a ``features`` section.
-
-    A tree whose defaults list does not (yet) name the features group gets
-    ``config/features/default.yaml`` added with Hydra's ``+features=default``.
-    """
+    """The whole config tree after ``overrides`` (:func:`icrcage.config.compose`)."""
     from icrcage import config
 
-    extra = [] if _tree_has_features(config.config_dir()) else ["+features=default"]
-    if extra and any(o.split("=")[0].lstrip("+~") == "features" for o in overrides):
-        extra = []  # the caller picks the group option itself
-    cfg = config.compose([*extra, *overrides])
-    if not isinstance(cfg.get("features"), dict):
-        raise UserError("config: no features section (config/features/default.yaml)")
-    return cfg
+    return config.compose(list(overrides))
 
 
 def main(argv: list[str] | None = None) -> int:
