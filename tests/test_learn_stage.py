@@ -118,3 +118,42 @@ def test_cli_impossible_value_is_one_line(tmp_path):
                           "--structure", "N_t1", f"features.out_dir={tmp_path}"],
                          capture_output=True, text=True, cwd=tmp_path, timeout=120)
     assert res.returncode == 2 and res.stderr.strip().startswith("error: ")
+
+
+def test_user_label_files_and_their_combination(tmp_path):
+    """D_S, two user label sources and their union D_ab: Table 7 has a row each, the sources are
+    compared pairwise on their common grasps, every dataset against its out-of-fold predictions."""
+    rng = np.random.default_rng(1)
+    n = 120
+    t = pd.DataFrame({"object": ["a"] * n, "kind": ["known"] * n, "i": np.arange(n),
+                      "j": np.arange(n) + 1})
+    for f in ("f_fc", "f_lm", "f_oc"):
+        t[f] = rng.uniform(0, 1, n)
+    q = np.clip(0.7 * t["f_lm"] + 0.2 * t["f_oc"], 0, 1)
+    t["label_D_S"] = np.where(np.arange(n) < 60, q, np.nan)
+    t["label_D_a"] = np.where((np.arange(n) >= 40) & (np.arange(n) < 100), np.round(q * 4) / 4, np.nan)
+    t["label_D_b"] = np.where(np.arange(n) >= 70, np.round(q * 4) / 4, np.nan)
+    path = tmp_path / "features.parquet"
+    t.to_parquet(path)
+    feats = {"labels": {"synthetic": True, "files": ["labels/D_a.csv", "labels/D_b.csv"]}}
+    section = {**SECTION, "structures": ["N_t1"], "best": "N_t1", "out_dir": str(tmp_path / "learn"),
+               "tables_dir": str(tmp_path / "t"), "figures_dir": str(tmp_path / "f"),
+               "ablation": {"enabled": False, "features": None}}
+    off = {"enabled": False}
+    for d in ("D_S", "D_a", "D_b", "D_ab"):
+        stage.run_cv(section, feats, path, d, "N_t1", tracking=off)
+        stage.run_predict(section, feats, path, d, tracking=off)
+    stage.run_tables(section, feats, path, tracking=off)
+    t7 = pd.read_csv(tmp_path / "t" / "table7.csv")
+    assert list(t7["dataset"]) == ["D_S", "D_a", "D_b", "D_ab"]
+    assert list(t7["grasps"]) == [60, 60, 50, 80]  # D_ab: rows 40..119, the union
+    assert t7.loc[t7.dataset == "D_ab", "published_correlation"].item() == pytest.approx(0.883716)
+    stems = stage.comparison_stems(section, feats)
+    assert stems == ["compare_D_S_vs_D_a", "compare_D_S_vs_D_b", "compare_D_a_vs_D_b",
+                     *(f"compare_{d}_vs_P_{d}" for d in ("D_S", "D_a", "D_b", "D_ab"))]
+    from icrcage.learn.compare import read_comparison
+
+    assert read_comparison(tmp_path / "t" / "compare_D_S_vs_D_a.csv")["n"] == 20  # rows 40..59
+    assert read_comparison(tmp_path / "t" / "compare_D_a_vs_D_b.csv")["n"] == 30  # rows 70..99
+    assert "No common labelled grasps" in (tmp_path / "t" / "compare_D_S_vs_D_b.md").read_text()
+    assert (tmp_path / "f" / "fig17_class_histogram.png").is_file()

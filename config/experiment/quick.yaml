@@ -14,3 +14,12 @@ features:
   known: [circle, square, diamond, hConcaveSmall, vConcaveSmall, ring]
   silhouettes:
     folders: []
+learn:                        # two structures, three folds, a few iterations (learning stage)
+  structures: [N_t1, N_t5d]
+  best: N_t5d
+  folds: 3
+  train:
+    generations: 5
+    iterations: 20
+  ablation:
+    features: [f_lm]

@@ -242,6 +242,13 @@ def validate(cfg: Mapping[str, Any]) -> None:
 
         check_section(dict(features))
 
+    learn = cfg.get("learn")
+    if isinstance(learn, Mapping) and learn.get("enabled", False):
+        # The learning stage checks its own keys (no torch imported).
+        from icrcage.learn.stage import check_section as check_learn
+
+        check_learn(dict(learn))
+
 
 def validate_dag(cfg: Mapping[str, Any]) -> None:
     """Checks across keys for a whole pipeline run (the Snakefile): figure_theta among thetas."""

@@ -277,6 +277,19 @@ class StageRun:
         for i in range(0, len(items), 500):
             _retry(self._client.log_batch, self.run_id, metrics=items[i : i + 500])
 
+    def log_history(self, key: str, values: Iterable[float], start_step: int = 0) -> None:
+        """Log a metric's history, one value per step (``start_step``, ``start_step + 1``, ...), in
+        batches (one ``log_batch`` per 500 values instead of a call per step)."""
+        if not self.active:
+            return
+        from mlflow.entities import Metric
+
+        now = int(time.time() * 1000)
+        items = [Metric(key, float(v), now, start_step + k) for k, v in enumerate(values)
+                 if math.isfinite(float(v))]
+        for i in range(0, len(items), 500):
+            _retry(self._client.log_batch, self.run_id, metrics=items[i : i + 500])
+
     def log_artifact(self, path: str | os.PathLike, artifact_path: str | None = None) -> None:
         """Copy one output file into the run's artifacts (under ``artifact_path``)."""
         if not self.active:
@@ -346,6 +359,35 @@ def stage_run(
     run = _retry(c.create_run, experiment_id, run_name=run_name or stage, tags=all_tags)
     handle = StageRun(c, run.info.run_id)
     _log.debug("tracking: %s run %s (parent %s)", stage, handle.run_id, parent)
+    status = "FAILED"
+    try:
+        handle.log_params(params or {})
+        yield handle
+        status = "FINISHED"
+    finally:
+        _retry(c.set_terminated, handle.run_id, status)
+
+
+@contextlib.contextmanager
+def child_run(
+    parent: StageRun,
+    run_name: str,
+    params: Mapping[str, Any] | None = None,
+    tags: Mapping[str, Any] | None = None,
+) -> Iterator[StageRun]:
+    """Open a run nested under ``parent`` (a stage run), in its experiment; log ``params``, yield
+    it, close it FINISHED (FAILED on error). A no-op run when ``parent`` is inactive.
+
+    For work split below a stage job, e.g. one run per cross-validation fold of a learning job.
+    """
+    if not parent.active:
+        yield StageRun()
+        return
+    c = parent._client
+    experiment_id = _retry(c.get_run, parent.run_id).info.experiment_id
+    all_tags = {"mlflow.parentRunId": parent.run_id, **{k: str(v) for k, v in (tags or {}).items()}}
+    run = _retry(c.create_run, experiment_id, run_name=run_name, tags=all_tags)
+    handle = StageRun(c, run.info.run_id)
     status = "FAILED"
     try:
         handle.log_params(params or {})

@@ -272,7 +272,9 @@ def run_cv(section: dict, features: dict, table_path, dataset: str, structure_na
                            tags={**tags, "icrcage.stage": "learn.fold"}) as fold_run:
                 fold_run.log_history("train_rmse", model.loss_curve_)
                 fold_run.log_history("evolution_rmse", model.generation_loss_)
-                fold_run.log_metrics(metrics)
+                # train_rmse is the last point of its history; fold is a parameter
+                fold_run.log_metrics({k: v for k, v in metrics.items()
+                                      if k not in ("train_rmse", "fold")})
                 if fold_run.active:
                     import tempfile
 
@@ -448,7 +450,7 @@ def table7(section: dict, features: dict) -> tuple:
         p, c = _published_row(pub, d.name), _published_row(counts, d.name)
         rows.append({"dataset": d.name, "sources": "+".join(d.sources), "grasps": r["rows"],
                      "features": " ".join(r["features"]), **_cv_row(r),
-                     "published_grasps": float(c["grasps"]) if c is not None else float("nan"),
+                     "published_grasps": int(c["grasps"]) if c is not None else None,
                      "published_loss": float(p["loss"]) if p is not None else float("nan"),
                      "published_correlation": float(p["correlation"]) if p is not None else float("nan")})
     return pd.DataFrame(rows), results
@@ -496,7 +498,9 @@ def comparisons(section: dict, features: dict, table, out_dir) -> list[Path]:
             stem = f"compare_{a}_vs_{b}"
             common = np.isfinite(sources[a]) & np.isfinite(sources[b])
             if not common.any():
-                frame = pd.DataFrame({"kind": ["summary"], "row": ["all"], "column": ["n"], "value": [0]})
+                # the tidy layout of write_comparison, with only the count (0) in it
+                frame = pd.DataFrame({"source_a": [a], "source_b": [b], "kind": ["summary"],
+                                      "row": ["all"], "column": ["n"], "value": [0.0]})
                 atomic_write(Path(out_dir) / f"{stem}.csv", frame.to_csv(index=False, lineterminator="\n"))
                 atomic_write(Path(out_dir) / f"{stem}.md",
                              f"# {a} vs {b}\n\nNo common labelled grasps.\n")
@@ -525,8 +529,11 @@ def loss_figure(results: dict, path, dpi: int = 100) -> Path:
 
     plt = _plt()
     fig, ax = plt.subplots(figsize=(8, 5))
-    cmap = plt.get_cmap("tab20")
-    for k, (name, r) in enumerate(results.items()):
+    cmap = plt.get_cmap("tab10")
+    sizes = sorted({n[3:] for n in results}, key=lambda z: list(results).index(
+        next(n for n in results if n[3:] == z)))
+    for name, r in results.items():
+        k = sizes.index(name[3:])  # one colour per size; N_t solid, N_m dashed
         curves = [c for c in r["loss_curves"] if c]
         if not curves:
             continue
@@ -534,13 +541,15 @@ def loss_figure(results: dict, path, dpi: int = 100) -> Path:
         stack = np.array([c + [c[-1]] * (n - len(c)) for c in curves])
         x = np.arange(1, n + 1)
         style = "-" if name.startswith("N_t") else "--"
-        ax.plot(x, np.median(stack, axis=0), style, color=cmap(k % 20), lw=1.2,
+        ax.plot(x, np.median(stack, axis=0), style, color=cmap(k % 10), lw=1.2,
                 label=f"{name} ({stack[:, -1].mean():.4f})")
-        ax.fill_between(x, stack.min(axis=0), stack.max(axis=0), color=cmap(k % 20), alpha=0.12, lw=0)
+        ax.fill_between(x, stack.min(axis=0), stack.max(axis=0), color=cmap(k % 10), alpha=0.10, lw=0)
     ax.set_yscale("log")
     ax.set_xlabel("L-BFGS iteration")
     ax.set_ylabel("training RMSE (median over folds; band: min-max)")
-    ax.set_title("Figure 18: training loss of the network structures on D_S")
+    ax.set_title("Figure 18: training loss of the network structures on D_S\n"
+                 "(legend: final training RMSE, mean over folds; N_t solid, N_m dashed)",
+                 fontsize=10)
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
     return _save(fig, Path(path), dpi)
