@@ -297,6 +297,32 @@ def _must_pass(a, normals, centres, radii, g, g_centre, g_radius, g_axis, g_cos_
     return abs(dot_y) > (g_cos_acc[g] * cos_d + g_sin_acc[g] * sin_d) * dist
 
 
+@njit(inline="always", cache=True)
+def _pair_must_pass(a, b, normals, centres, radii, cos_acc, sin_acc, d):
+    """True when elements ``a`` and ``b`` pass whatever their points inside their bounding
+    spheres: :func:`_must_pass` with ``b`` as a group of one (no normal cone). Much cheaper than
+    the 9 vertex pairs of :func:`fc_elements` on the many clear-cut pairs."""
+    dist2 = 0.0
+    dot_a = 0.0
+    dot_b = 0.0
+    for c in range(d):
+        dc = centres[b, c] - centres[a, c]
+        dist2 += dc * dc
+        dot_a += dc * normals[a, c]
+        dot_b += dc * normals[b, c]
+    if not dot_a * dot_b < 0.0:
+        return False
+    dist = np.sqrt(dist2)
+    reach = radii[a] + radii[b]
+    if not dist > reach * (1.0 + 1e-9):
+        return False
+    sin_d = reach / dist
+    if sin_d >= sin_acc:
+        return False
+    lim = (cos_acc * np.sqrt(1.0 - sin_d * sin_d) + sin_acc * sin_d) * dist
+    return abs(dot_a) > lim and abs(dot_b) > lim
+
+
 @njit(parallel=True, cache=True)
 def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
                     blk_centre, blk_radius, blk_axis, blk_cos_pair, blk_cos_dir, blk_sin_dir,
@@ -309,9 +335,10 @@ def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
     bounding sphere and a normal cone (axis, half-angle beta) each. For element ``a`` and a block,
     then each of its groups, conservative tests on the bounds decide, whatever the exact positions
     inside them, that no pair can pass (the group is skipped) or, for a group, that every pair
-    passes (its bits are set); every other pair is decided by :func:`fc_elements`. The bounds are
-    widened by a margin far above float64 rounding of the predicate, so the result is exactly that
-    of testing every pair. With theta' = theta + margin:
+    passes (its bits are set); every other pair gets the same accept test on its own two bounding
+    spheres (:func:`_pair_must_pass`), then :func:`fc_elements`. The bounds are widened by a
+    margin far above float64 rounding of the predicate, so the result is exactly that of testing
+    every pair. With theta' = theta + margin:
 
     * reject, normals: the angle between n_a and -n_b is below 2 theta (the segment lies within theta
       of both n_a and -n_b), so n_a lies within 2 theta' + beta of -axis;
@@ -385,7 +412,9 @@ def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
                             dn -= normals[a, c] * normals[b, c]
                         if dn < cos_pair:
                             continue
-                        if fc_elements(points, normals, a, b, cos2):
+                        if _pair_must_pass(a, b, normals, centres, radii, cos_acc, sin_acc, d):
+                            word |= U1 << np.uint64(b & 63)
+                        elif fc_elements(points, normals, a, b, cos2):
                             word |= U1 << np.uint64(b & 63)
                 if word != ZERO:
                     out[a, blk] = word
