@@ -242,6 +242,13 @@ def validate(cfg: Mapping[str, Any]) -> None:
 
         check_section(dict(features))
 
+    cage = cfg.get("cage")
+    if isinstance(cage, Mapping) and cage.get("enabled", False):
+        # The partial-cage stage checks its own keys (no numba, OMPL or pymunk imported).
+        from icrcage.cage.settings import check_section as check_cage
+
+        check_cage(dict(cage))
+
     learn = cfg.get("learn")
     if isinstance(learn, Mapping) and learn.get("enabled", False):
         # The learning stage checks its own keys (no torch imported).

@@ -193,9 +193,40 @@ def features_overrides():
 # ---- partial cages (thesis 3.1): icrcage.cage, rules in cage.smk -----------------------------
 
 
+from icrcage.cage.settings import output_files as cage_outputs  # noqa: E402
+from icrcage.grasp2d.objects import objects_dir as objects2d_dir  # noqa: E402
+
+CAGE_FILES = cage_outputs(CAGE, FEATURES)  # role -> files: tables (one per object), figures
+CAGE_FIGURES = (
+    [f"{CAGE['figures_dir']}/fig{n}_cage_{{object}}.png" for n in (2, 3)]
+    if CAGE["enabled"] and CAGE["figures"]["enabled"]
+    else []
+)
+
+
 def cage_targets():
     """Files of the partial-cage stage that `rule all` asks for."""
-    return []
+    return [*CAGE_FILES["tables"], *CAGE_FILES["figures"]]
+
+
+def cage_polygon(wildcards):
+    """The polygon file a cage job reads: config/objects2d/<object>.yaml."""
+    return str(objects2d_dir() / f"{wildcards.object}.yaml")
+
+
+def cage_overrides():
+    """The cage section but its object list (a job is one object), and the contacts it shares
+    with the feature table."""
+    section = {k: v for k, v in CAGE.items() if k != "objects"}
+    return icfg.to_overrides("cage", section) + icfg.to_overrides(
+        "features.contacts", FEATURES["contacts"]
+    )
+
+
+def features_cage_overrides():
+    """Where the feature table reads f_pc: the cage tables' folder, or nowhere (f_pc NaN)."""
+    folder = CAGE["out_dir"] if CAGE["enabled"] else None
+    return icfg.to_overrides("features", {"cage_dir": folder})
 
 
 # ---- learning grasp quality (thesis 4.5): icrcage.learn, rules in learn.smk -----------------

@@ -1,6 +1,7 @@
 rule features:
     input:
         FEATURE_INPUTS,
+        cage=CAGE_FILES["tables"],
     output:
         table=report(
             FEATURE_FILES["table"][0], caption="../report/features.rst", category="Chapter 4"
@@ -15,7 +16,8 @@ rule features:
         "results/logs/features/features.log",
     params:
         config=features_overrides(),
+        cage=features_cage_overrides(),
     conda:
         "../envs/icrcage.yaml"
     shell:
-        "icrcage features {params.config:q} > {log:q} 2>&1"
+        "icrcage features {params.config:q} {params.cage:q} > {log:q} 2>&1"

@@ -4,7 +4,8 @@
 figures and the JSON files need; ``run_stage(section, tracking)`` writes
 
 * ``<out_dir>/features.parquet``: columns ``object``, ``kind``, ``i``, ``j``, ``pa_x`` ... ``nb_y``,
-  ``f_fc`` ... ``f_id`` and one ``label_<dataset>`` per label source (NaN where unlabelled);
+  ``f_fc`` ... ``f_id``, ``f_pc`` (the partial-cage score read from ``cage_dir``, NaN where not
+  computed) and one ``label_<dataset>`` per label source (NaN where unlabelled);
 * ``<out_dir>/datasets.csv`` and ``datasets.md``: the size of every label dataset, D_S beside the
   thesis's (with the reasons for the difference);
 * ``<objects_dir>/<object>.json``: polygon, contact points, normals, edges;
@@ -54,6 +55,9 @@ DEFAULTS: dict = {
     "bbox": "oriented",
     "threads": 1,
     "labels": {"synthetic": True, "files": []},
+    # The partial-cage stage's tables (<cage_dir>/<object>.parquet, column score) -> f_pc;
+    # None: f_pc is NaN. The workflow sets it when the cage stage is enabled.
+    "cage_dir": None,
     "out_dir": "results/features",
     "objects_dir": "results/objects2d",
     "figures_dir": "results/figures",
@@ -217,6 +221,7 @@ def build_table(section: dict | None = None, objects: list[Object2D] | None = No
     for name, labels in files.items():
         columns[f"label_{name}"] = label_column(labels, blocks, rows)
         datasets[name] = len(labels)
+    columns["f_pc"] = partial_cage_column(section.get("cage_dir"), objects, blocks, i, j, rows)
     table = pd.DataFrame(columns)
     for col in ("object", "kind"):
         table[col] = table[col].astype(str)
@@ -228,6 +233,41 @@ def build_table(section: dict | None = None, objects: list[Object2D] | None = No
         "settings": settings,
     }
     return table, info
+
+
+def partial_cage_column(cage_dir, objects: list[Object2D], blocks: dict, i: np.ndarray,
+                        j: np.ndarray, rows: int) -> np.ndarray:
+    """(rows,) float64 column f_pc: the partial-cage score of every grasp (thesis §3.1).
+
+    Read from ``<cage_dir>/<object>.parquet`` (the cage stage's tables, columns ``i``, ``j``,
+    ``score``) for each object that has one; NaN for grasps without a score (objects without a
+    table, grasps the table did not sample, ``cage_dir`` None).
+    """
+    out = np.full(rows, np.nan)
+    if not cage_dir:
+        return out
+    import pandas as pd
+
+    n = int(max(i.max(), j.max())) + 1 if len(i) else 0
+    index = np.full((n, n), -1, dtype=np.int64)
+    index[i, j] = np.arange(len(i))
+    for obj in objects:
+        path = Path(cage_dir) / f"{obj.name}.parquet"
+        if not path.is_file():
+            continue
+        try:
+            cage = pd.read_parquet(path, columns=["i", "j", "score"])
+        except Exception as exc:  # a damaged or foreign file
+            raise UserError(f"{path}: not a partial-cage table ({' '.join(str(exc).split())})") \
+                from None
+        ci, cj = cage["i"].to_numpy(), cage["j"].to_numpy()
+        if len(ci) and (min(ci.min(), cj.min()) < 0 or max(ci.max(), cj.max()) >= n):
+            raise UserError(f"{path}: contact indices outside 0..{n - 1} (made with other "
+                            "features.contacts?)")
+        lo, hi = np.minimum(ci, cj), np.maximum(ci, cj)
+        start, _ = blocks[obj.name]
+        out[start + index[lo, hi]] = cage["score"].to_numpy(dtype=np.float64)
+    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -355,6 +395,10 @@ def check_section(section: dict) -> None:
     files = section["labels"].get("files")
     if not isinstance(files, (list, tuple)) or not all(isinstance(f, str) for f in files):
         raise UserError(f"features.labels.files={files!r}: expected a list of CSV paths")
+    cage_dir = section.get("cage_dir")
+    if cage_dir is not None and not isinstance(cage_dir, str):
+        raise UserError(f"features.cage_dir={cage_dir!r}: expected null or a folder of "
+                        "<object>.parquet partial-cage tables")
     folders = section["silhouettes"].get("folders")
     if not isinstance(folders, (list, tuple)):
         raise UserError(f"features.silhouettes.folders={folders!r}: expected a list of "

@@ -1,0 +1,120 @@
+"""Benchmark of the partial-cage stage (thesis §3.1): grasps per second with the default budget.
+
+Target (issue 5): every grasp of the 13 known objects (13 x 4,950 = 64,350) in <= 20 minutes on
+2 cores, i.e. >= 53.6 grasps/s with 2 processes.
+
+Each repeat evaluates a seeded sample of ``--grasps`` grasps of every known object (all of them
+with ``--full``) with the config's cage section (default budget) through
+:func:`icrcage.cage.stage.compute_object`, the objects spread over ``--processes`` worker
+processes as the Snakemake jobs are (one job per object); the repeat's figure is its wall time,
+from the first object to the last, after a warm-up that loads the compiled kernels in every
+worker. The median over ``--repeats`` gives grasps/s and the projected time for 64,350 grasps.
+Writes ``results/benchmarks/cage.{json,md}``.
+
+    python benchmarks/cage.py                         # 3 repeats x 13 objects x 300 grasps, 2 processes
+    python benchmarks/cage.py --grasps 1000 --repeats 5
+    python benchmarks/cage.py --full --repeats 1      # all 64,350 grasps once (about the target)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+TOTAL_GRASPS = 13 * 4950
+TARGET_S = 20 * 60.0
+
+
+def _section(overrides: list[str]) -> tuple[dict, dict]:
+    from icrcage import config
+
+    cfg = config.compose(["tracking.enabled=false", *overrides])
+    return cfg["cage"], cfg["features"]
+
+
+def _work(args) -> tuple[str, int, float]:
+    name, grasps, overrides = args
+    import logging
+
+    logging.getLogger("icrcage.cage").setLevel(logging.WARNING)
+    from icrcage.cage.stage import compute_object
+
+    section, features = _section(overrides)
+    section = {**section, "grasps": grasps, "figures": {**section["figures"], "enabled": False}}
+    t = time.perf_counter()
+    table, _ = compute_object(section, name, features["contacts"], progress=False)
+    return name, len(table), time.perf_counter() - t
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--grasps", type=int, default=300, help="grasps sampled per object")
+    ap.add_argument("--full", action="store_true", help="every grasp (4,950 per object)")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--processes", type=int, default=2)
+    ap.add_argument("--out", type=Path, default=REPO / "results" / "benchmarks")
+    ap.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. cage.planning.budget=500")
+    args = ap.parse_args(argv)
+    os.environ.setdefault("ICRCAGE_TRACKING", "0")
+    section, features = _section(args.overrides)
+    from icrcage.cage.settings import object_names
+
+    names = object_names(section, features)
+    grasps = None if args.full else args.grasps
+    ctx = get_context("spawn")
+    runs = []
+    with ProcessPoolExecutor(args.processes, mp_context=ctx) as pool:
+        # warm-up: every worker loads numba's cached kernels, OMPL and pymunk once
+        list(pool.map(_work, [(names[0], 2, args.overrides)] * args.processes))
+        for r in range(args.repeats):
+            t = time.perf_counter()
+            jobs = [(n, grasps, args.overrides) for n in names]
+            results = list(pool.map(_work, jobs))
+            wall = time.perf_counter() - t
+            count = sum(n for _, n, _ in results)
+            runs.append({"wall_s": wall, "grasps": count, "grasps_per_s": count / wall,
+                         "per_object_s": {name: s for name, _, s in results},
+                         "per_object_grasps_per_s": {name: n / s for name, n, s in results}})
+            print(f"repeat {r + 1}/{args.repeats}: {count} grasps in {wall:.1f} s = "
+                  f"{count / wall:.1f} grasps/s", flush=True)
+    rate = statistics.median(r["grasps_per_s"] for r in runs)
+    projected = TOTAL_GRASPS / rate
+    per_object = {n: statistics.median(r["per_object_grasps_per_s"][n] for r in runs)
+                  for n in names}
+    summary = {
+        "machine": f"{platform.node()} {platform.processor() or platform.machine()}, "
+                   f"{os.cpu_count()} CPUs",
+        "python": sys.version.split()[0], "processes": args.processes,
+        "grasps_per_object": grasps or 4950, "repeats": args.repeats,
+        "overrides": args.overrides,
+        "planning": section["planning"], "physics": section["physics"],
+        "median_grasps_per_s": rate, "projected_s_64350": projected, "target_s": TARGET_S,
+        "meets_target": projected <= TARGET_S, "per_object_grasps_per_s_1process": per_object,
+        "runs": runs,
+    }
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "cage.json").write_text(json.dumps(summary, indent=1) + "\n")
+    lines = ["# Partial-cage stage benchmark", "",
+             f"{args.processes} processes, {grasps or 4950} grasps per object x {len(names)} "
+             f"objects, median of {args.repeats} repeats: **{rate:.1f} grasps/s**; projected "
+             f"{projected / 60:.1f} min for 64,350 grasps (target {TARGET_S / 60:.0f} min).", "",
+             "| object | grasps/s (one process) |", "|---|---:|"]
+    lines += [f"| {n} | {v:.1f} |" for n, v in per_object.items()]
+    (args.out / "cage.md").write_text("\n".join(lines) + "\n")
+    print(f"median {rate:.1f} grasps/s with {args.processes} processes; 64,350 grasps in "
+          f"{projected / 60:.1f} min (target {TARGET_S / 60:.0f} min): "
+          f"{'meets' if projected <= TARGET_S else 'MISSES'} the target")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

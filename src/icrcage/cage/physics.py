@@ -1,0 +1,188 @@
+"""Escapes under physics with pymunk: the simulation estimator of the partial cage (§3.1.2).
+
+The object O is a dynamic pymunk body made of the convex pieces of its polygon
+(:func:`convex_pieces`, pymunk's ``autogeometry.convex_decomposition``), the fingers are static
+circles (radius ``max(r, point_radius)``: pymunk needs a size; a point finger gets a tiny one).
+The task space is uniform ("task space uniform", thesis §3.1.2): every ``kick_every`` steps the
+object gets a random impulse, its direction uniform on the circle and its angular impulse
+uniform in ``[-1, 1]`` times the largest one, scaled so that a kick alone gives the object the
+speed ``kick_speed`` (object radii per unit time) and the angular speed ``kick_speed`` radians per
+unit time; an optional constant acceleration (``bias``, e.g. gravity) acts throughout. The
+simulation runs until the object is out of cage (its convex hull clear of the fingers' hull by
+more than r) or for ``max_steps`` steps; ``M`` trials give the escape probability and the steps
+to escape.
+
+The ``M`` trials of a grasp run side by side in one pymunk space, each object and its fingers
+``spacing`` apart so that trials never touch; one ``space.step`` advances them all and the
+out-of-cage test runs on all of them at once (numba). Random numbers come from one numpy
+generator per grasp (``seed``): the same seed gives the same trials.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from .model import Formation, hull_gap
+
+
+def convex_pieces(vertices: np.ndarray, tolerance: float) -> list[np.ndarray]:
+    """Convex pieces of polygon O (pymunk's approximate convex decomposition).
+
+    Parameters
+    ----------
+    vertices : (v, 2) float64, counter-clockwise
+    tolerance : float, the largest deviation allowed (in object units)
+
+    Returns
+    -------
+    list of (k, 2) float64 arrays
+    """
+    from pymunk.autogeometry import convex_decomposition
+
+    closed = [tuple(map(float, p)) for p in vertices] + [tuple(map(float, vertices[0]))]
+    pieces = convex_decomposition(closed, tolerance)
+    return [np.array([(p.x, p.y) for p in piece], dtype=np.float64) for piece in pieces]
+
+
+@nb.njit(cache=True)
+def _gaps(pos, ang, hull_local, fingers_hull, spacing):
+    """Gap of every trial: O's hull placed at (pos[t], ang[t]) against trial t's finger hull."""
+    m = pos.shape[0]
+    out = np.empty(m)
+    h = hull_local.shape[0]
+    placed = np.empty((h, 2))
+    fh = np.empty_like(fingers_hull)
+    for t in range(m):
+        c, s = math.cos(ang[t]), math.sin(ang[t])
+        for k in range(h):
+            placed[k, 0] = c * hull_local[k, 0] - s * hull_local[k, 1] + pos[t, 0]
+            placed[k, 1] = s * hull_local[k, 0] + c * hull_local[k, 1] + pos[t, 1]
+        for k in range(fingers_hull.shape[0]):
+            fh[k, 0] = fingers_hull[k, 0] + t * spacing
+            fh[k, 1] = fingers_hull[k, 1]
+        out[t] = hull_gap(placed, fh)
+    return out
+
+
+@dataclass(frozen=True)
+class PhysicsSettings:
+    """Parameters of the simulation (config ``cage.physics``)."""
+
+    trials: int = 8
+    max_steps: int = 400
+    dt: float = 0.02
+    kick_every: int = 10
+    kick_speed: float = 0.5
+    damping: float = 0.9
+    bias: tuple[float, float] = (0.0, 0.0)
+    friction: float = 0.5
+    elasticity: float = 0.2
+    point_radius: float = 0.02
+    decomposition_tolerance: float = 0.01
+
+
+@dataclass
+class PhysicsResult:
+    """Per grasp: ``steps`` (M,) int64 steps to escape, ``max_steps + 1`` where no escape."""
+
+    steps: np.ndarray
+    max_steps: int
+
+    @property
+    def escaped(self) -> np.ndarray:
+        return self.steps <= self.max_steps
+
+
+def simulate(f: Formation, pieces: list[np.ndarray], settings: PhysicsSettings,
+             seed) -> PhysicsResult:
+    """Run the ``M`` trials of one formation (module docs).
+
+    Parameters
+    ----------
+    f : Formation (fingers at s0 around the object)
+    pieces : convex pieces of O in object coordinates (:func:`convex_pieces`)
+    settings : PhysicsSettings
+    seed : int or sequence of int, the numpy generator's seed
+
+    Returns
+    -------
+    PhysicsResult
+    """
+    import pymunk
+
+    s = settings
+    m = int(s.trials)
+    obj = f.obj
+    rng = np.random.default_rng(seed)
+    size = obj.radius
+    spacing = 4.0 * (size + f.rho_max + f.radius) + 10.0
+    space = pymunk.Space()
+    space.gravity = (float(s.bias[0]) * size, float(s.bias[1]) * size)
+    space.damping = float(s.damping)
+    finger_r = max(f.radius, s.point_radius * size)
+    # pymunk lets shapes overlap by collision_slop (0.1 units by default) before it pushes them
+    # apart: keep that far below the finger radius, so no finger sinks into O
+    space.collision_slop = 0.01 * finger_r
+    centroid = obj.centroid
+    local = [np.ascontiguousarray(p - centroid) for p in pieces]
+    mass = 1.0
+    area = sum(abs(_area(p)) for p in local)
+    moment = sum(pymunk.moment_for_poly(mass * abs(_area(p)) / area, [tuple(q) for q in p])
+                 for p in local)
+    bodies = []
+    for t in range(m):
+        body = pymunk.Body(mass, moment)
+        body.position = (float(centroid[0] + t * spacing), float(centroid[1]))
+        shapes = [pymunk.Poly(body, [tuple(q) for q in p]) for p in local]
+        for sh in shapes:
+            sh.friction = s.friction
+            sh.elasticity = s.elasticity
+        space.add(body, *shapes)
+        for p in f.fingers:
+            c = pymunk.Circle(space.static_body, finger_r, (float(p[0] + t * spacing), float(p[1])))
+            c.friction = s.friction
+            c.elasticity = s.elasticity
+            space.add(c)
+        bodies.append(body)
+    hull_local = np.ascontiguousarray(obj.hull - centroid)
+    fingers_hull = np.ascontiguousarray(f.hull_rel + f.centre)
+    steps = np.full(m, s.max_steps + 1, dtype=np.int64)
+    active = np.ones(m, dtype=bool)
+    pos = np.empty((m, 2))
+    ang = np.empty(m)
+    speed = s.kick_speed * size
+    for step in range(1, s.max_steps + 1):
+        if (step - 1) % s.kick_every == 0:
+            phi = rng.uniform(0.0, 2.0 * math.pi, m)
+            spin = rng.uniform(-1.0, 1.0, m)
+            for t in np.flatnonzero(active):
+                b = bodies[t]
+                b.apply_impulse_at_local_point(
+                    (float(mass * speed * math.cos(phi[t])), float(mass * speed * math.sin(phi[t]))))
+                b.angular_velocity = b.angular_velocity + float(s.kick_speed * spin[t])
+        space.step(s.dt)
+        idx = np.flatnonzero(active)
+        for t in idx:
+            p = bodies[t].position
+            pos[t, 0] = p.x
+            pos[t, 1] = p.y
+            ang[t] = bodies[t].angle
+        gaps = _gaps(pos, ang, hull_local, fingers_hull, spacing)
+        free = active & (gaps > f.radius)
+        if free.any():
+            steps[free] = step
+            active &= ~free
+            for t in np.flatnonzero(free):
+                space.remove(bodies[t], *bodies[t].shapes)
+            if not active.any():
+                break
+    return PhysicsResult(steps=steps, max_steps=int(s.max_steps))
+
+
+def _area(p: np.ndarray) -> float:
+    x, y = p[:, 0], p[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
