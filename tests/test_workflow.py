@@ -20,11 +20,19 @@ from pathlib import Path
 
 import pytest
 
-from icrcage import tracking
+from icrcage import config, tracking
 
 REPO = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 WORKFLOW_FILES = ("Snakefile", "config", "workflow", "profiles")
+#: learning-stage jobs (thesis 4.5): the paper's 14 structures on D_S and the eight ablations (nine
+#: with f_pc when the cage stage runs); the quick experiment's two structures and one ablation;
+#: predict, tables and figures once (D_S only)
+_CAGE_ON = bool(config.compose([], config_dir=REPO / "config")["cage"].get("enabled", False))
+LEARN_PAPER = {"learn_cv": 14, "learn_ablation": 8 + _CAGE_ON, "learn_predict": 1,
+               "learn_tables": 1, "learn_figures": 1}
+LEARN_QUICK = {"learn_cv": 2, "learn_ablation": 1, "learn_predict": 1, "learn_tables": 1,
+               "learn_figures": 1}
 
 
 def _env() -> dict[str, str]:
@@ -91,12 +99,12 @@ def test_paper_dag():
     counts = dry_run("")
     # 13 objects; 3 thetas x 3 variants (cpu-t2 is both the main and a timed variant)
     assert counts == {"mesh": 13, "icr": 13 * 3 * 3, "tables": 1, "figures": 13, "features": 1,
-                      "all": 1}
+                      **LEARN_PAPER, "all": 1}
 
 
 def test_quick_dag_and_sweeps():
     assert dry_run("experiment=quick") == {"mesh": 3, "icr": 18, "tables": 1, "figures": 3,
-                                           "features": 1, "all": 1}
+                                           "features": 1, **LEARN_QUICK, "all": 1}
     # a sweep over thetas: one folder per value
     assert dry_run("experiment=quick icr.thetas=[10,15,20,25]")["icr"] == 3 * 4 * 3
     # another main variant adds one per object and theta
@@ -202,6 +210,32 @@ def test_quick_tables_and_figures(quick_run):
 
 
 @pytest.mark.workflow
+def test_quick_learn_outputs(quick_run):
+    """Learning stage (thesis 4.5): Tables 6, 7, 11 and the comparison, Figures 17, 18 and the
+    best grasps of every object, the predictions of every grasp."""
+    import pandas as pd
+
+    work, _ = quick_run
+    results = work / "results"
+    t6 = pd.read_csv(results / "tables" / "table6.csv")
+    assert list(t6["network"]) == ["N_t1", "N_t5d"]
+    assert t6["correlation_mean"].between(0.5, 1).all() and t6["published_loss"].notna().all()
+    t7 = pd.read_csv(results / "tables" / "table7.csv")
+    assert list(t7["dataset"]) == ["D_S"] and t7["published_correlation"].notna().all()
+    t11 = pd.read_csv(results / "tables" / "table11.csv")
+    assert list(t11["feature"]) == ["f_lm"] and t11["change_pct"].notna().all()
+    for name in ("table6", "table7", "table11", "compare_D_S_vs_P_D_S"):
+        assert (results / "tables" / f"{name}.md").stat().st_size > 0
+    pred = pd.read_parquet(results / "learn" / "predictions" / "D_S.parquet")
+    table = pd.read_parquet(results / "features" / "features.parquet")
+    assert len(pred) == len(table) and pred["prediction"].between(0, 1).all()
+    for name in ("fig17_class_histogram", "fig18_training_loss",
+                 *(f"fig_best_grasps_{o}" for o in table["object"].unique())):
+        png = results / "figures" / f"{name}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", png
+
+
+@pytest.mark.workflow
 def test_quick_mlflow_runs(quick_run):
     work, _ = quick_run
     assert (work / "results" / "mlflow.db").is_file()
@@ -223,8 +257,18 @@ def test_quick_mlflow_runs(quick_run):
     for r in children:
         stages[r.data.tags.get("icrcage.stage")] = stages.get(r.data.tags.get("icrcage.stage"), 0) + 1
         assert c.list_artifacts(r.info.run_id), f"{r.info.run_name}: no artifacts"
-    assert stages == {"mesh": 3, "icr": 18, "tables": 1, "figures": 3, "features": 1}, stages
-    assert len(runs) == 1 + len(children), "a stage run is not nested under the parent"
+    assert stages == {"mesh": 3, "icr": 18, "tables": 1, "figures": 3, "features": 1,
+                      "learn": sum(LEARN_QUICK.values())}, stages
+    # learning: one run per CV fold (3) of each cv/ablation job, nested under that job's run
+    learn_cv = {r.info.run_id for r in children if r.data.tags.get("icrcage.learn.step")
+                in ("cv", "ablation")}
+    folds = [r for r in runs if r.data.tags.get("mlflow.parentRunId") in learn_cv]
+    assert len(folds) == 3 * len(learn_cv) == 3 * 3
+    for r in folds:
+        assert r.info.status == "FINISHED" and r.data.tags["icrcage.stage"] == "learn.fold"
+        assert len(c.get_metric_history(r.info.run_id, "train_rmse")) == 20  # one per iteration
+        assert [a.path for a in c.list_artifacts(r.info.run_id)] == ["model"]
+    assert len(runs) == 1 + len(children) + len(folds), "a stage run is not nested under the parent"
 
 
 @pytest.mark.workflow
@@ -246,9 +290,15 @@ def test_quick_rerun_triggers(quick_run):
     assert dry_run("experiment=quick icr.thetas=[10,20,15]", cwd=work) == {
         "icr": 9, "tables": 1, "all": 1}
     # the 2D feature stage only
-    assert dry_run("experiment=quick features.theta_deg=15", cwd=work) == {"features": 1, "all": 1}
+    assert dry_run("experiment=quick features.theta_deg=15", cwd=work) == {
+        "features": 1, **LEARN_QUICK, "all": 1}
+    # learning: training settings rerun every network; a drawing setting only the best grasps
+    assert dry_run("experiment=quick learn.train.iterations=30", cwd=work) == {**LEARN_QUICK, "all": 1}
+    assert dry_run("experiment=quick learn.best_grasps.k=10", cwd=work) == {
+        "learn_figures": 1, "all": 1}
     # ... and again when a polygon it reads changes (its content: Snakemake compares checksums
     # of newer inputs; last, as it leaves the copy out of date)
     square = work / "config" / "objects2d" / "square.yaml"
     square.write_text(square.read_text() + "# edited\n")
-    assert dry_run("experiment=quick", cwd=work) == {"features": 1, "all": 1}
+    assert dry_run("experiment=quick", cwd=work) == {"features": 1, **LEARN_QUICK,
+                                                     "all": 1}
