@@ -26,6 +26,8 @@ job of its own.
 
 from __future__ import annotations
 
+import atexit
+import gc
 import logging
 import math
 from dataclasses import dataclass, field
@@ -131,6 +133,14 @@ def _make_motion_validator_class():
 
 
 _CLASSES: dict[str, type] = {}
+
+
+@atexit.register
+def _release() -> None:
+    """Drop the Python subclasses of OMPL's classes before the interpreter exits, so that
+    nanobind does not report them as leaked instances at shutdown (harmless noise otherwise)."""
+    _CLASSES.clear()
+    gc.collect()
 
 
 def _classes():
