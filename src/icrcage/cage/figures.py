@@ -1,7 +1,7 @@
 """Figures of the partial-cage stage, as thesis Figures 2 and 3 (matplotlib, Agg, atomic writes).
 
 * ``fig2_cage_<object>.png`` (Figure 2): the workspace: the polygon O (red), for three grasps of
-  the object (the best, the median and the worst score among the computed grasps) the fingers at
+  the object (the best, the median and the lower-quartile score among the computed grasps) the fingers at
   s0 (green) and up to ``figures.paths`` escape paths, drawn as the trajectory of the formation's
   centre with the fingers' final positions (hollow); one panel per grasp, titled with its score.
 * ``fig3_cage_<object>.png`` (Figure 3's question, "which formation cages better", over all
@@ -44,7 +44,8 @@ def _pick(table) -> list[int]:
     if len(ok) == 0:
         return []
     order = ok[np.argsort(-scores[ok], kind="stable")]
-    picks = [order[0], order[len(order) // 2], order[-1]]
+    # the lowest scores are trivial (both fingers on one edge: out of cage at s0)
+    picks = [order[0], order[len(order) // 2], order[(3 * (len(order) - 1)) // 4]]
     return list(dict.fromkeys(int(p) for p in picks))
 
 
@@ -81,9 +82,9 @@ def workspace_figure(table, info: dict, section: dict, path: Path) -> Path:
                      f"planner {int(r.plan_escapes)}/{int(r.plan_queries)} escapes, physics "
                      f"{int(r.phys_escapes)}/{int(r.phys_trials)}", fontsize=9)
         ax.set_aspect("equal")
-        b = f.bound * 0.8
-        ax.set_xlim(f.centre[0] - b, f.centre[0] + b)
-        ax.set_ylim(f.centre[1] - b, f.centre[1] + b)
+        b = 2.2 * obj.radius  # the same window on every panel
+        ax.set_xlim(obj.centroid[0] - b, obj.centroid[0] + b)
+        ax.set_ylim(obj.centroid[1] - b, obj.centroid[1] + b)
     fig.suptitle(f"{obj.name}: fingers at s0 (green) and escape paths of their centre "
                  "(end positions hollow)", fontsize=10)
     fig.tight_layout()
