@@ -20,7 +20,7 @@ from icrcage.grasp2d.stage import output_files
 SMALL = ["features.known=[square,circle,hConcaveSmall]", "features.silhouettes.skimage=[]",
          "features.silhouettes.folders=[]"]
 COLUMNS = ["object", "kind", "i", "j", "pa_x", "pa_y", "na_x", "na_y", "pb_x", "pb_y", "nb_x",
-           "nb_y", "f_fc", "f_hfc", "f_lm", "f_a", "f_oc", "f_c", "f_is", "f_id"]
+           "nb_y", "f_fc", "f_hfc", "f_lm", "f_a", "f_oc", "f_c", "f_is", "f_id", "f_pc"]
 
 
 @pytest.fixture

@@ -221,8 +221,9 @@ def build_table(section: dict | None = None, objects: list[Object2D] | None = No
     for name, labels in files.items():
         columns[f"label_{name}"] = label_column(labels, blocks, rows)
         datasets[name] = len(labels)
-    columns["f_pc"] = partial_cage_column(section.get("cage_dir"), objects, blocks, i, j, rows)
+    f_pc = partial_cage_column(section.get("cage_dir"), objects, blocks, i, j, rows)
     table = pd.DataFrame(columns)
+    table.insert(table.columns.get_loc(FEATURES[-1]) + 1, "f_pc", f_pc)  # beside the features
     for col in ("object", "kind"):
         table[col] = table[col].astype(str)
     info = {
