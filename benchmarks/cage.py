@@ -8,7 +8,9 @@ with ``--full``) with the config's cage section (default budget) through
 :func:`icrcage.cage.stage.compute_object`, the objects spread over ``--processes`` worker
 processes as the Snakemake jobs are (one job per object); the repeat's figure is its wall time,
 from the first object to the last, after a warm-up that loads the compiled kernels in every
-worker. The median over ``--repeats`` gives grasps/s and the projected time for 64,350 grasps.
+worker. The median over ``--repeats`` gives grasps/s and the projected time for 64,350 grasps;
+the workers' CPU time gives the same for two cores of its own (on a shared machine the wall time
+also counts what other programs take).
 Writes ``results/benchmarks/cage.{json,md}``.
 
     python benchmarks/cage.py                         # 3 repeats x 13 objects x 300 grasps, 2 processes
@@ -41,7 +43,7 @@ def _section(overrides: list[str]) -> tuple[dict, dict]:
     return cfg["cage"], cfg["features"]
 
 
-def _work(args) -> tuple[str, int, float]:
+def _work(args) -> tuple[str, int, float, float]:
     name, grasps, overrides = args
     import logging
 
@@ -50,9 +52,9 @@ def _work(args) -> tuple[str, int, float]:
 
     section, features = _section(overrides)
     section = {**section, "grasps": grasps, "figures": {**section["figures"], "enabled": False}}
-    t = time.perf_counter()
+    t, cpu = time.perf_counter(), time.process_time()
     table, _ = compute_object(section, name, features["contacts"], progress=False)
-    return name, len(table), time.perf_counter() - t
+    return name, len(table), time.perf_counter() - t, time.process_time() - cpu
 
 
 def main(argv=None) -> int:
@@ -80,14 +82,22 @@ def main(argv=None) -> int:
             jobs = [(n, grasps, args.overrides) for n in names]
             results = list(pool.map(_work, jobs))
             wall = time.perf_counter() - t
-            count = sum(n for _, n, _ in results)
+            count = sum(n for _, n, _, _ in results)
+            cpu = sum(c for _, _, _, c in results)
             runs.append({"wall_s": wall, "grasps": count, "grasps_per_s": count / wall,
-                         "per_object_s": {name: s for name, _, s in results},
-                         "per_object_grasps_per_s": {name: n / s for name, n, s in results}})
+                         "cpu_s": cpu, "grasps_per_cpu_s": count / cpu,
+                         "per_object_s": {name: s for name, _, s, _ in results},
+                         "per_object_cpu_s": {name: c for name, _, _, c in results},
+                         "per_object_grasps_per_s": {name: n / c for name, n, _, c in results}})
             print(f"repeat {r + 1}/{args.repeats}: {count} grasps in {wall:.1f} s = "
-                  f"{count / wall:.1f} grasps/s", flush=True)
+                  f"{count / wall:.1f} grasps/s ({cpu:.1f} CPU s: {count / cpu:.1f} grasps per "
+                  f"CPU second)", flush=True)
     rate = statistics.median(r["grasps_per_s"] for r in runs)
     projected = TOTAL_GRASPS / rate
+    # CPU time does not count what other programs on a shared machine take from the workers:
+    # the projection for two cores of its own
+    cpu_rate = statistics.median(r["grasps_per_cpu_s"] for r in runs)
+    projected_cpu = TOTAL_GRASPS / (cpu_rate * args.processes)
     per_object = {n: statistics.median(r["per_object_grasps_per_s"][n] for r in runs)
                   for n in names}
     summary = {
@@ -98,7 +108,8 @@ def main(argv=None) -> int:
         "overrides": args.overrides,
         "planning": section["planning"], "physics": section["physics"],
         "median_grasps_per_s": rate, "projected_s_64350": projected, "target_s": TARGET_S,
-        "meets_target": projected <= TARGET_S, "per_object_grasps_per_s_1process": per_object,
+        "median_grasps_per_cpu_s": cpu_rate, "projected_s_64350_from_cpu": projected_cpu,
+        "meets_target": projected <= TARGET_S, "per_object_grasps_per_cpu_s": per_object,
         "runs": runs,
     }
     args.out.mkdir(parents=True, exist_ok=True)
@@ -106,13 +117,17 @@ def main(argv=None) -> int:
     lines = ["# Partial-cage stage benchmark", "",
              f"{args.processes} processes, {grasps or 4950} grasps per object x {len(names)} "
              f"objects, median of {args.repeats} repeats: **{rate:.1f} grasps/s**; projected "
-             f"{projected / 60:.1f} min for 64,350 grasps (target {TARGET_S / 60:.0f} min).", "",
-             "| object | grasps/s (one process) |", "|---|---:|"]
+             f"{projected / 60:.1f} min for 64,350 grasps (target {TARGET_S / 60:.0f} min). "
+             f"From CPU time: {cpu_rate:.1f} grasps per CPU second, {projected_cpu / 60:.1f} min "
+             f"on {args.processes} cores of its own.", "",
+             "| object | grasps per CPU second |", "|---|---:|"]
     lines += [f"| {n} | {v:.1f} |" for n, v in per_object.items()]
     (args.out / "cage.md").write_text("\n".join(lines) + "\n")
     print(f"median {rate:.1f} grasps/s with {args.processes} processes; 64,350 grasps in "
           f"{projected / 60:.1f} min (target {TARGET_S / 60:.0f} min): "
-          f"{'meets' if projected <= TARGET_S else 'MISSES'} the target")
+          f"{'meets' if projected <= TARGET_S else 'MISSES'} the target; from CPU time "
+          f"{cpu_rate:.1f} grasps per CPU second: {projected_cpu / 60:.1f} min on "
+          f"{args.processes} cores of its own")
     return 0
 
 

@@ -197,6 +197,15 @@ from icrcage.cage.settings import output_files as cage_outputs  # noqa: E402
 from icrcage.grasp2d.objects import objects_dir as objects2d_dir  # noqa: E402
 
 CAGE_FILES = cage_outputs(CAGE, FEATURES)  # role -> files: tables (one per object), figures
+_unknown = sorted(
+    Path(t).stem
+    for t in CAGE_FILES["tables"]
+    if not (objects2d_dir() / f"{Path(t).stem}.yaml").is_file()
+)
+if _unknown:
+    raise UserError(
+        f"cage.objects: {', '.join(_unknown)} not among the known 2D objects ({objects2d_dir()})"
+    )
 CAGE_FIGURES = (
     [f"{CAGE['figures_dir']}/fig{n}_cage_{{object}}.png" for n in (2, 3)]
     if CAGE["enabled"] and CAGE["figures"]["enabled"]
