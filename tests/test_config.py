@@ -37,7 +37,10 @@ def test_default_is_paper(paper):
     icr = paper["icr"]
     assert icr["thetas"] == [10, 15, 20]
     assert icr["backend"] == "cpu" and icr["threads"] == 2 and icr["objects"] is None
-    assert icr["timing"] == {"backends": ["reference-t1", "cpu-t1", "cpu-t2"], "repeats": 3}
+    assert icr["timing"] == {"backends": ["reference-t1", "cpu-t1", "cpu-t2"], "repeats": 3,
+                             "repeats_by_variant": {"reference-t1": 1}}
+    assert [icfg.timing_repeats(icr, v) for v in ("reference-t1", "cpu-t1", "cpu-t2", "cpu-t16")
+            ] == [1, 3, 3, 1]
     assert icr["figure_theta"] == 20
     mesh = paper["mesh"]
     assert mesh["target_faces"] == 20000
@@ -108,6 +111,8 @@ def test_every_section_round_trips_through_overrides(experiment):
         (["icr.nope=1"], "icr.nope"),
         (["icr.thetas=[10"], "config:"),
         (["icr.timing.repeats=0"], "repeats"),
+        (["icr.timing.repeats_by_variant.reference-t1=0"], "repeats_by_variant.reference-t1"),
+        (["icr.timing.repeats_by_variant={gpu: 2}"], "gpu"),
     ],
 )
 def test_impossible_values_are_one_line_user_errors(overrides, expected):

@@ -294,8 +294,9 @@ def test_quick_rerun_triggers(quick_run):
     assert dry_run("experiment=quick report.tables.table1.title=T1", cwd=work) == {
         "tables": 1, "all": 1}
     # timing repeats: the timed ICR runs and what reads them; meshes untouched
+    # (the reference variant keeps its own count: icr.timing.repeats_by_variant)
     counts = dry_run("experiment=quick icr.timing.repeats=2", cwd=work)
-    assert counts == {"icr": 18, "tables": 1, "figures": 3, "all": 1}
+    assert counts == {"icr": 12, "tables": 1, "figures": 3, "all": 1}
     # one more theta: only the new ICR folders, then the tables
     assert dry_run("experiment=quick icr.thetas=[10,20,15]", cwd=work) == {
         "icr": 9, "tables": 1, "all": 1}

@@ -6,4 +6,8 @@ objects: null               # objects to run; null = every object of the mesh se
 timing:
   backends: [reference-t1, cpu-t1, cpu-t2]  # variants "<backend>-t<threads>" timed for the tables (+ cuda-t1: the cuda column)
   repeats: 3                # runs per variant; summary.json keeps the median times
+  # ... except these variants: one reference run takes 10-45 s on a ~20k mesh (857 s for all
+  # objects and thetas), so one run each keeps the paper pipeline within the hour;
+  # benchmarks/icr_backends.py takes medians of 3 of every variant.
+  repeats_by_variant: {reference-t1: 1}
 figure_theta: 20            # theta of figures 8 and 9; one of `thetas`

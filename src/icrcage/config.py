@@ -128,6 +128,16 @@ def icr_variants(icr: Mapping[str, Any]) -> list[str]:
     return out
 
 
+def timing_repeats(icr: Mapping[str, Any], variant: str) -> int:
+    """How many times an ICR job of ``variant`` runs (the summary keeps the median times): timed
+    variants ``icr.timing.repeats`` times unless ``icr.timing.repeats_by_variant`` names them,
+    the others once."""
+    timing = icr["timing"]
+    if variant not in timing["backends"]:
+        return 1
+    return int((timing.get("repeats_by_variant") or {}).get(variant, timing["repeats"]))
+
+
 def theta_label(theta: float) -> str:
     """Folder label of a theta: ``20`` -> ``"20"``, ``12.5`` -> ``"12.5"`` (``theta<label>``)."""
     theta = float(theta)
@@ -213,6 +223,14 @@ def validate(cfg: Mapping[str, Any]) -> None:
     repeats = timing.get("repeats")
     if not _is_int(repeats) or repeats < 1:
         raise UserError(f"icr.timing.repeats={repeats!r}: must be an integer >= 1")
+    by_variant = timing.get("repeats_by_variant") or {}
+    if not isinstance(by_variant, Mapping):
+        raise UserError(f"icr.timing.repeats_by_variant={by_variant!r}: expected a mapping "
+                        "variant -> runs, like {reference-t1: 1}")
+    for v, r in by_variant.items():
+        parse_variant(v)
+        if not _is_int(r) or r < 1:
+            raise UserError(f"icr.timing.repeats_by_variant.{v}={r!r}: must be an integer >= 1")
     objects = icr.get("objects")
     if objects is not None and (
         not isinstance(objects, (list, tuple)) or not all(isinstance(o, str) for o in objects)

@@ -161,8 +161,8 @@ def icr_gpu_model(wildcards):
 
 
 def icr_repeats(variant):
-    """Timed variants run icr.timing.repeats times (median kept); the others once."""
-    return ICR["timing"]["repeats"] if variant in ICR["timing"]["backends"] else 1
+    """Runs of an ICR job (median kept): icr.timing.repeats(_by_variant) for timed variants."""
+    return icfg.timing_repeats(ICR, variant)
 
 
 def tables_overrides():

@@ -133,7 +133,7 @@ def run_stage(overrides: list[str], meshes: str = "results/meshes",
     jobs = [(o, t, v) for o in objects for t in icr["thetas"] for v in icfg.icr_variants(icr)]
     for k, (obj, theta, variant) in enumerate(jobs, 1):
         backend, threads = icfg.parse_variant(variant)
-        repeats = icr["timing"]["repeats"] if variant in icr["timing"]["backends"] else 1
+        repeats = icfg.timing_repeats(icr, variant)
         log.info("job %d of %d: %s theta=%s %s", k, len(jobs), obj, theta, variant)
         folder = Path(out) / obj / f"theta{icfg.theta_label(theta)}" / variant
         summaries.append(run(str(Path(meshes) / f"{obj}.ply"), float(theta), backend, threads,
