@@ -54,7 +54,9 @@ def main() -> int:
     for name in ("Snakefile", "config", "workflow", "profiles"):
         src = REPO / name
         (shutil.copytree if src.is_dir() else shutil.copy2)(src, work / name)
-    overrides = (f"learn.folds={args.folds} "
+    # cage.enabled=false: the partial-cage stage (hours on the paper objects) is not what is timed;
+    # D_S then has the eight thesis features
+    overrides = (f"cage.enabled=false learn.folds={args.folds} "
                  f"'learn.structures=[{','.join(args.structures)}]' "
                  f"learn.best={args.structures[-1] if 'N_t20d' not in args.structures else 'N_t20d'}")
     targets = [f"results/learn/cv/D_S/{s}/cv.json" for s in args.structures]
