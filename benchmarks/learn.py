@@ -54,7 +54,7 @@ def main() -> int:
     for name in ("Snakefile", "config", "workflow", "profiles"):
         src = REPO / name
         (shutil.copytree if src.is_dir() else shutil.copy2)(src, work / name)
-    # cage.enabled=false: the partial-cage stage (hours on the paper objects) is not what is timed;
+    # cage.enabled=false: the partial-cage stage upstream of the feature table is not what is timed;
     # D_S then has the eight thesis features
     overrides = (f"cage.enabled=false learn.folds={args.folds} "
                  f"'learn.structures=[{','.join(args.structures)}]' "
