@@ -104,7 +104,7 @@ def test_paper_dag():
 
 def test_quick_dag_and_sweeps():
     assert dry_run("experiment=quick") == {"mesh": 3, "icr": 18, "tables": 1, "figures": 3,
-                                           "features": 1, "cage": 6, **LEARN_QUICK, "all": 1}
+                                           "features": 1, "cage": 4, **LEARN_QUICK, "all": 1}
     # a sweep over thetas: one folder per value
     assert dry_run("experiment=quick icr.thetas=[10,15,20,25]")["icr"] == 3 * 4 * 3
     # another main variant adds one per object and theta
@@ -207,8 +207,8 @@ def test_quick_tables_and_figures(quick_run):
         png = results / "figures" / f"{name}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", png
     assert "features: D_S has" in (results / "logs" / "features" / "features.log").read_text()
-    # partial cages (thesis 3.1): a sampled table per known object, f_pc where it was computed
-    for obj in known:
+    # partial cages (thesis 3.1): a sampled table per cage object, f_pc where it was computed
+    for obj in ("circle", "square", "hConcaveSmall", "vConcaveSmall"):
         cage = pd.read_parquet(results / "cage" / f"{obj}.parquet")
         assert len(cage) == 30 and cage["score"].between(0, 1).all()
         rows = table[table.object == obj]
@@ -217,6 +217,7 @@ def test_quick_tables_and_figures(quick_run):
             png = results / "figures" / f"{name}.png"
             assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", png
     assert table.loc[table.kind == "unknown", "f_pc"].isna().all()
+    assert table.loc[table.object.isin(["diamond", "ring"]), "f_pc"].isna().all()
 
 
 @pytest.mark.workflow
@@ -268,7 +269,7 @@ def test_quick_mlflow_runs(quick_run):
         stages[r.data.tags.get("icrcage.stage")] = stages.get(r.data.tags.get("icrcage.stage"), 0) + 1
         assert c.list_artifacts(r.info.run_id), f"{r.info.run_name}: no artifacts"
     assert stages == {"mesh": 3, "icr": 18, "tables": 1, "figures": 3, "features": 1,
-                      "cage": 6, "learn": sum(LEARN_QUICK.values())}, stages
+                      "cage": 4, "learn": sum(LEARN_QUICK.values())}, stages
     # learning: one run per CV fold (3) of each cv/ablation job, nested under that job's run
     learn_cv = {r.info.run_id for r in children if r.data.tags.get("icrcage.learn.step")
                 in ("cv", "ablation")}
@@ -305,7 +306,7 @@ def test_quick_rerun_triggers(quick_run):
         "features": 1, **LEARN_QUICK, "all": 1}
     # partial cages: a cage setting reruns every cage job and what reads f_pc
     assert dry_run("experiment=quick cage.physics.trials=4", cwd=work) == {
-        "cage": 6, "features": 1, **LEARN_QUICK, "all": 1}
+        "cage": 4, "features": 1, **LEARN_QUICK, "all": 1}
     # learning: training settings rerun every network; a drawing setting only the best grasps
     assert dry_run("experiment=quick learn.train.iterations=30", cwd=work) == {**LEARN_QUICK, "all": 1}
     assert dry_run("experiment=quick learn.best_grasps.k=10", cwd=work) == {

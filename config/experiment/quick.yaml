@@ -14,7 +14,8 @@ features:
   known: [circle, square, diamond, hConcaveSmall, vConcaveSmall, ring]
   silhouettes:
     folders: []
-cage:                         # partial cages: a seeded sample of 30 grasps per known object
+cage:                         # partial cages: 30 seeded grasps of the convex and the notched objects
+  objects: [circle, square, hConcaveSmall, vConcaveSmall]
   grasps: 30
 learn:                        # two structures, three folds, a few iterations (learning stage)
   structures: [N_t1, N_t5d]

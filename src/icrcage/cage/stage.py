@@ -272,10 +272,6 @@ def score_fingers(section: dict | None, name: str, vertices: np.ndarray, fingers
                                r["steps"][None], s["physics"]["max_steps"], obj.radius)
     weights = scoring.check_weights(s["score"]["weights"])
     r["components"] = {k: float(v[0]) for k, v in comps.items()}
-    r["score"] = float(partial_cage_score_of(comps, weights)[0])
+    r["score"] = float(scoring.partial_cage_score(comps, weights)[0])
     r["formation"] = f
     return r
-
-
-def partial_cage_score_of(comps, weights):
-    return scoring.partial_cage_score(comps, weights)
