@@ -161,3 +161,11 @@ def test_import_is_cheap():
            "print(','.join(m for m in ('hydra', 'omegaconf', 'mlflow') if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""
+
+
+def test_merge_defaults_merges_mappings_and_replaces_the_rest():
+    defaults = {"a": 1, "b": {"c": 2, "d": [1, 2]}, "e": {"f": 3}}
+    merged = icfg.merge_defaults(defaults, {"b": {"c": 5, "d": [9]}, "e": None, "g": 7})
+    assert merged == {"a": 1, "b": {"c": 5, "d": [9]}, "e": None, "g": 7}
+    assert defaults == {"a": 1, "b": {"c": 2, "d": [1, 2]}, "e": {"f": 3}}  # not modified
+    assert icfg.merge_defaults(defaults, None) == defaults

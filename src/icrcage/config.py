@@ -84,6 +84,20 @@ def compose(overrides: Iterable[str] = (), config_dir: str | os.PathLike | None 
     return data
 
 
+def merge_defaults(defaults: Mapping[str, Any], section: Mapping[str, Any] | None) -> dict:
+    """``section`` over ``defaults``: nested mappings merged key by key, anything else replaced.
+
+    A stage's Python API takes a partial section (a test's, a notebook's) and fills in the rest
+    from its ``DEFAULTS``, which mirror ``config/<stage>/default.yaml``.
+    """
+    out = dict(defaults)
+    for key, value in (section or {}).items():
+        base = defaults.get(key)
+        out[key] = (merge_defaults(base, value)
+                    if isinstance(base, Mapping) and isinstance(value, Mapping) else value)
+    return out
+
+
 def stage(cfg: Mapping[str, Any], name: str) -> dict:
     """The section of one stage (``mesh``, ``icr``, ``report``, ``tracking``, or any other
     top-level group of the tree) as a plain dict."""

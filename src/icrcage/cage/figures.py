@@ -10,31 +10,13 @@
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
 import numpy as np
 
+from icrcage.plotting import pyplot, save_png
+
 from .model import Formation, interpolate
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(fig, path: Path, dpi: int) -> Path:
-    from icrcage.mesh.io import atomic_write
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
-    _plt().close(fig)
-    atomic_write(path, buf.getvalue())
-    return path
 
 
 def _pick(table) -> list[int]:
@@ -51,7 +33,7 @@ def _pick(table) -> list[int]:
 
 def workspace_figure(table, info: dict, section: dict, path: Path) -> Path:
     """Figure 2 for one object (module docs)."""
-    plt = _plt()
+    plt = pyplot()
     obj = info["object"]
     rows = _pick(table)
     fig, axes = plt.subplots(1, max(len(rows), 1), figsize=(4.2 * max(len(rows), 1), 4.4),
@@ -88,12 +70,12 @@ def workspace_figure(table, info: dict, section: dict, path: Path) -> Path:
     fig.suptitle(f"{obj.name}: fingers at s0 (green) and escape paths of their centre "
                  "(end positions hollow)", fontsize=10)
     fig.tight_layout()
-    return _save(fig, path, section["figures"]["dpi"])
+    return save_png(fig, path, section["figures"]["dpi"])
 
 
 def heatmap_figure(table, info: dict, section: dict, path: Path) -> Path:
     """Figure 3 (heat map) for one object (module docs)."""
-    plt = _plt()
+    plt = pyplot()
     n = info["contacts"].n
     grid = np.full((n, n), np.nan)
     i, j = table["i"].to_numpy(), table["j"].to_numpy()
@@ -109,7 +91,7 @@ def heatmap_figure(table, info: dict, section: dict, path: Path) -> Path:
     ax.set_ylabel("contact i")
     ax.set_title(f"{info['object'].name}: partial-cage score of {len(table)} grasps", fontsize=10)
     fig.tight_layout()
-    return _save(fig, path, section["figures"]["dpi"])
+    return save_png(fig, path, section["figures"]["dpi"])
 
 
 def draw_object(table, info: dict, section: dict) -> list[Path]:

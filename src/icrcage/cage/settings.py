@@ -56,13 +56,9 @@ DEFAULTS: dict = {
 
 def merged(section: dict | None) -> dict:
     """``section`` over :data:`DEFAULTS` (nested mappings merged key by key)."""
-    def merge(base, over):
-        out = dict(base)
-        for k, v in (over or {}).items():
-            out[k] = merge(base[k], v) if isinstance(base.get(k), dict) and isinstance(v, dict) else v
-        return out
+    from icrcage.config import merge_defaults
 
-    return merge(DEFAULTS, section or {})
+    return merge_defaults(DEFAULTS, section)
 
 
 def _int(value, key: str, low: int) -> int:

@@ -20,11 +20,12 @@
 
 from __future__ import annotations
 
-import io
 import logging
 from pathlib import Path
 
 import numpy as np
+
+from icrcage.plotting import pyplot, save_png
 
 from .labels import SYNTHETIC
 
@@ -33,25 +34,6 @@ log = logging.getLogger("icrcage.grasp2d")
 BLUE = (0.55, 0.70, 0.95)
 EDGE_BLUE = (0.15, 0.30, 0.70)
 MOBILITY_COLOURS = {0: (0.10, 0.70, 0.20), 1: (0.98, 0.80, 0.05), 2: (0.90, 0.10, 0.10)}
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(fig, path: Path, dpi: int) -> Path:
-    from icrcage.mesh.io import atomic_write
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
-    _plt().close(fig)
-    atomic_write(path, buf.getvalue())
-    return path
 
 
 def figure_names(section: dict, names: list[str]) -> list[str]:
@@ -86,12 +68,12 @@ def _draw_polygon(ax, vertices: np.ndarray, alpha: float = 1.0) -> None:
 
 def objects_figure(objects: list, title: str, path: Path, dpi: int = 100) -> Path:
     """Figures 14 / 15: the objects in a grid, each in its own frame."""
-    plt = _plt()
+    plt = pyplot()
     if not objects:
         fig, ax = plt.subplots(figsize=(4, 2))
         ax.text(0.5, 0.5, f"{title}:\nnone in this configuration", ha="center", va="center")
         ax.axis("off")
-        return _save(fig, path, dpi)
+        return save_png(fig, path, dpi)
     cols = min(len(objects), 6)
     rows = max(1, -(-len(objects) // cols))
     fig, axes = plt.subplots(rows, cols, figsize=(2.2 * cols, 2.3 * rows), squeeze=False)
@@ -103,7 +85,7 @@ def objects_figure(objects: list, title: str, path: Path, dpi: int = 100) -> Pat
         ax.set_title(obj.name, fontsize=8)
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
-    return _save(fig, path, dpi)
+    return save_png(fig, path, dpi)
 
 
 def _normal_length(vertices: np.ndarray) -> float:
@@ -112,7 +94,7 @@ def _normal_length(vertices: np.ndarray) -> float:
 
 def contacts_figure(obj, contacts, path: Path, dpi: int = 100) -> Path:
     """Figure 10 for one object."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(4.5, 4.5))
     v = obj.vertices
     _draw_polygon(ax, v)
@@ -128,7 +110,7 @@ def contacts_figure(obj, contacts, path: Path, dpi: int = 100) -> Path:
     ax.annotate("0", P[0], xytext=(3, 3), textcoords="offset points", fontsize=7)
     ax.set_title(f"{obj.name} ({obj.kind}): {contacts.n} contact points", fontsize=9)
     fig.tight_layout()
-    return _save(fig, path, dpi)
+    return save_png(fig, path, dpi)
 
 
 def mobility_figure(objects: dict, section: dict, path: Path, dpi: int = 100) -> Path | None:
@@ -143,13 +125,13 @@ def mobility_figure(objects: dict, section: dict, path: Path, dpi: int = 100) ->
     settings = settings_of(section)
     n, offset = section["contacts"]["n"], float(section["contacts"]["offset"])
     entries = [e for e in section["figures"].get("mobility") or [] if e.get("object") in objects]
-    plt = _plt()
+    plt = pyplot()
     if not entries:
         fig, ax = plt.subplots(figsize=(4, 4))
         ax.text(0.5, 0.5, "no grasp of figures.mobility\nnames an object of the table",
                 ha="center", va="center")
         ax.axis("off")
-        return _save(fig, path, dpi)
+        return save_png(fig, path, dpi)
     fig, axes = plt.subplots(1, len(entries), figsize=(4.2 * len(entries), 4.4), squeeze=False)
     R = unit_directions(settings.directions)
     for ax, e in zip(axes[0], entries):
@@ -179,12 +161,12 @@ def mobility_figure(objects: dict, section: dict, path: Path, dpi: int = 100) ->
                      f"free: {nd - union}; f_lm = {f_lm:.3f}", fontsize=8)
     fig.tight_layout()
     fig.subplots_adjust(top=0.88)  # equal-aspect panels: tight_layout leaves two-line titles cut
-    return _save(fig, path, dpi)
+    return save_png(fig, path, dpi)
 
 
 def histogram_figure(table, path: Path, dpi: int = 100) -> Path:
     """Figure 16: cumulative histograms of the non-zero labels of every dataset."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     x = np.linspace(0, 1, 101)
     for col in [c for c in table.columns if c.startswith("label_")]:
@@ -205,7 +187,7 @@ def histogram_figure(table, path: Path, dpi: int = 100) -> Path:
     ax.legend(fontsize=8, loc="upper left")
     ax.set_title("Quality of the labelled grasps (thesis Figure 16)", fontsize=9)
     fig.tight_layout()
-    return _save(fig, path, dpi)
+    return save_png(fig, path, dpi)
 
 
 def ds_grasps_figure(table, objects: dict, section: dict, path: Path, dpi: int = 100) -> Path:
@@ -213,7 +195,7 @@ def ds_grasps_figure(table, objects: dict, section: dict, path: Path, dpi: int =
     from matplotlib.collections import LineCollection
     from matplotlib.colors import LinearSegmentedColormap
 
-    plt = _plt()
+    plt = pyplot()
     col = f"label_{SYNTHETIC}"
     scored = table[table[col] > 0]
     names = [n for n in objects if n in set(scored["object"])]
@@ -223,7 +205,7 @@ def ds_grasps_figure(table, objects: dict, section: dict, path: Path, dpi: int =
         fig, ax = plt.subplots(figsize=(4, 4))
         ax.text(0.5, 0.5, "no non-zero D_S grasps", ha="center", va="center")
         ax.axis("off")
-        return _save(fig, path, dpi)
+        return save_png(fig, path, dpi)
     rng = np.random.default_rng(int(section["figures"].get("seed", 0)))
     per = int(section["figures"].get("ds_grasps_per_object", 300))
     fig, axes = plt.subplots(1, len(names), figsize=(3.4 * len(names), 3.8), squeeze=False)
@@ -241,7 +223,7 @@ def ds_grasps_figure(table, objects: dict, section: dict, path: Path, dpi: int =
         ax.add_collection(lc)
         ax.set_title(f"{name}: {len(scored[scored['object'] == name])} scored", fontsize=8)
     fig.colorbar(lc, ax=list(axes[0]), shrink=0.8, label="D_S score")
-    return _save(fig, path, dpi)
+    return save_png(fig, path, dpi)
 
 
 def _turns_deg(normals: np.ndarray) -> np.ndarray:
@@ -268,7 +250,7 @@ def smoothing_figure(objects: dict, section: dict, path: Path, dpi: int = 100) -
     from .features import compute_features
     from .stage import settings_of
 
-    plt = _plt()
+    plt = pyplot()
     count = int(section["figures"].get("smoothing_objects", 4))
     chosen = [o for o in objects.values() if o.kind == "unknown" and "raw_vertices" in o.extra]
     chosen = chosen[:count]
@@ -276,7 +258,7 @@ def smoothing_figure(objects: dict, section: dict, path: Path, dpi: int = 100) -
         fig, ax = plt.subplots(figsize=(4, 4))
         ax.text(0.5, 0.5, "no unknown (silhouette) objects", ha="center", va="center")
         ax.axis("off")
-        return _save(fig, path, dpi)
+        return save_png(fig, path, dpi)
     settings = settings_of(section)
     n, offset = section["contacts"]["n"], float(section["contacts"]["offset"])
     fig, axes = plt.subplots(3, len(chosen), figsize=(3.6 * len(chosen), 10.5), squeeze=False)
@@ -328,7 +310,7 @@ def smoothing_figure(objects: dict, section: dict, path: Path, dpi: int = 100) -
                           for f in ("f_fc", "f_hfc", "f_a", "f_c"))
         ax.set_title(f"mean |raw - smoothed| over grasps\n{delta}", fontsize=7)
     fig.tight_layout()
-    return _save(fig, path, dpi)
+    return save_png(fig, path, dpi)
 
 
 def draw_all(table, info: dict, section: dict) -> list[Path]:

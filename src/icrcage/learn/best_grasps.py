@@ -113,7 +113,8 @@ def draw_best_grasps(object_json: dict, predictions: Mapping[str, pd.DataFrame],
     from matplotlib.collections import LineCollection
     from matplotlib.colors import BoundaryNorm, ListedColormap
 
-    from icrcage.grasp2d.figures import _draw_polygon, _plt
+    from icrcage.grasp2d.figures import _draw_polygon
+    from icrcage.plotting import pyplot
 
     name, kind, vertices, points = _object_geometry(object_json)
     if not predictions:
@@ -126,7 +127,7 @@ def draw_best_grasps(object_json: dict, predictions: Mapping[str, pd.DataFrame],
             raise UserError(f"predictions of {dataset}: object {name!r}: contact index outside "
                             f"0..{len(points) - 1}")
         chosen[dataset] = best
-    plt = _plt()
+    plt = pyplot()
     cols = min(len(chosen), MAX_COLUMNS)
     rows = -(-len(chosen) // cols)
     # constrained layout fits the colour bar and the two-line titles beside equal-aspect panels
@@ -184,6 +185,6 @@ def best_grasps_figure(object_json: dict, predictions: Mapping[str, pd.DataFrame
     -------
     ``Path(path)``.
     """
-    from icrcage.grasp2d.figures import _save
+    from icrcage.plotting import save_png
 
-    return _save(draw_best_grasps(object_json, predictions, k), Path(path), dpi)
+    return save_png(draw_best_grasps(object_json, predictions, k), Path(path), dpi)

@@ -280,12 +280,12 @@ def class_histogram_figure(sources: Mapping[str, np.ndarray], path, dpi: int = 1
     source's labelled (non-NaN) grasps, the number above a bar the count, so that sources of very
     different sizes (D_S and a survey) compare. Written atomically as PNG; returns ``path``.
     """
-    from icrcage.grasp2d.figures import _plt, _save
+    from icrcage.plotting import pyplot, save_png
 
     if not sources:
         raise UserError("class histogram: no label sources given")
     counts = {name: class_counts(q, name) for name, q in sources.items()}
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(max(6.0, 1.3 * len(CLASSES) * (0.4 + 0.25 * len(counts))),
                                     4.2))
     x = np.arange(len(CLASSES))
@@ -305,4 +305,4 @@ def class_histogram_figure(sources: Mapping[str, np.ndarray], path, dpi: int = 1
     ax.set_title(title or "Grasps per quality class and label source (thesis Figure 17; "
                           "numbers: counts)", fontsize=9)
     fig.tight_layout()
-    return _save(fig, Path(path), dpi)
+    return save_png(fig, Path(path), dpi)

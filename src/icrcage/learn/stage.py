@@ -66,13 +66,9 @@ PARTIAL_CAGE = "f_pc"
 
 def merged(section: dict | None) -> dict:
     """``section`` over :data:`DEFAULTS` (nested mappings merged key by key)."""
-    def merge(base, over):
-        out = dict(base)
-        for k, v in (over or {}).items():
-            out[k] = merge(base[k], v) if isinstance(base.get(k), dict) and isinstance(v, dict) else v
-        return out
+    from icrcage.config import merge_defaults
 
-    return merge(DEFAULTS, section or {})
+    return merge_defaults(DEFAULTS, section)
 
 
 def _int(section, key, low):
@@ -525,9 +521,9 @@ def comparisons(section: dict, features: dict, table, out_dir) -> list[Path]:
 def loss_figure(results: dict, path, dpi: int = 100) -> Path:
     """Figure 18: the training RMSE per L-BFGS iteration of each structure (fold 0, and the
     spread over the folds as a band)."""
-    from icrcage.grasp2d.figures import _plt, _save
+    from icrcage.plotting import pyplot, save_png
 
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 5))
     cmap = plt.get_cmap("tab10")
     sizes = sorted({n[3:] for n in results}, key=lambda z: list(results).index(
@@ -552,7 +548,7 @@ def loss_figure(results: dict, path, dpi: int = 100) -> Path:
                  fontsize=10)
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
-    return _save(fig, Path(path), dpi)
+    return save_png(fig, Path(path), dpi)
 
 
 def class_histogram(section: dict, features: dict, table, path, predictions_dir, dpi=100) -> Path:

@@ -22,14 +22,13 @@ from __future__ import annotations
 
 import json
 import logging
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from icrcage.errors import UserError
+from icrcage.plotting import pyplot, save_png
 from icrcage.report.published import report_cfg
 
 log = logging.getLogger("icrcage.report")
@@ -50,15 +49,6 @@ REGION_LABELS = {
     "stable_1": "stable set 1",
     "stable_2": "stable set 2",
 }
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 # --------------------------------------------------------------------------------------------------
@@ -227,7 +217,7 @@ def _render(tris: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, out_path: Path
             cfg: dict[str, Any], contacts: np.ndarray | None, legend: list | None = None,
             colorbar: tuple | None = None) -> Path:
     """Draw triangles (n, 3, 3) float64 with colours (n, 3) and opacities (n,) in two views."""
-    plt = _plt()
+    plt = pyplot()
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     fcfg = cfg["figures"]
@@ -283,24 +273,13 @@ def _render(tris: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, out_path: Path
             cb = fig.colorbar(sm, cax=cax, orientation="horizontal")
             cb.set_label(cb_label, fontsize=font)
             cb.ax.tick_params(labelsize=0.9 * font)
-        return _save(fig, out_path, dpi)
+        path = save_png(fig, out_path, dpi)
+        log.info("wrote %s", path)
+        return path
     finally:
         plt.close(fig)
 
 
-def _save(fig, out_path: Path, dpi: float) -> Path:
-    out_path = Path(out_path)
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out_path.name}.", suffix=".png", dir=out_path.parent)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, format="png", dpi=dpi)
-        os.replace(tmp, out_path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    log.info("wrote %s", out_path)
-    return out_path
 
 
 def _frame(vertices: np.ndarray, faces: np.ndarray, contacts: np.ndarray | None):
