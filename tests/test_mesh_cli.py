@@ -96,7 +96,7 @@ def test_main_in_process(tmp_path, capsys, bad_folder):
 @pytest.mark.parametrize("args,message", [
     (["--frobnicate"], "unknown option"),
     (["banana"], "expected KEY=VALUE"),
-    (["object="], "no object name"),
+    (["object="], "object=: no value given"),
     (["object=no_such_object"], "unknown object 'no_such_object'"),
 ])
 def test_main_usage_errors(capsys, args, message):

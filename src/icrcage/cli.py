@@ -84,6 +84,75 @@ def setup_logging(level: int = logging.INFO) -> None:
     root.setLevel(level)
 
 
+def parse_stage_args(argv: Sequence[str], usage: str, keys: Sequence[str] = (),
+                     paths: Sequence[str] = ()) -> tuple[dict, list[str], bool]:
+    """Split a stage's arguments into its own ``KEY=a,b`` arguments, Hydra overrides and ``-q``.
+
+    Parameters
+    ----------
+    argv : sequence of str
+    usage : str
+      The stage's usage line, quoted in the error messages.
+    keys : sequence of str
+      The stage's own keys (``object``, ``out``): ``object=a,b`` (or ``object=[a,b]``, repeated)
+      gives ``{"object": ["a", "b"]}``; every other ``KEY=VALUE`` (or ``~KEY``) is an override.
+    paths : sequence of str
+      The stage's own keys that take one value as written (``out=DIR``; the last one counts).
+
+    Returns
+    -------
+    own : dict
+      key -> the list of values (``keys``) or the value (``paths``); keys not given are absent.
+    overrides : list of str
+    quiet : bool
+    """
+    own: dict[str, list[str]] = {}
+    overrides: list[str] = []
+    quiet = False
+    for arg in argv:
+        key = arg.split("=", 1)[0]
+        if arg in ("-q", "--quiet"):
+            quiet = True
+        elif key in paths and "=" in arg:
+            own[key] = arg[len(key) + 1:]
+            if not own[key]:
+                raise UserError(f"{key}=: no value given ({usage})")
+        elif key in keys and "=" in arg:
+            values = [v.strip() for v in arg[len(key) + 1:].strip("[]").split(",") if v.strip()]
+            if not values:
+                raise UserError(f"{key}=: no value given ({usage})")
+            own[key] = own.get(key, []) + values
+        elif arg.startswith("-"):
+            raise UserError(f"unknown option {arg!r} ({usage})")
+        elif "=" in arg.lstrip("~") or arg.startswith("~"):
+            overrides.append(arg)
+        else:
+            raise UserError(f"unexpected argument {arg!r}: expected KEY=VALUE ({usage})")
+    return own, overrides, quiet
+
+
+def run_stage_cli(argv: Sequence[str] | None, doc: str, logger: str, body) -> int:
+    """The frame of a stage's ``main``: ``--help`` prints ``doc``; ``body(argv, log)`` runs with
+    logging set up; a :class:`UserError` becomes one line ``error: ...`` and exit status 2.
+
+    ``body`` may set ``log``'s level (``-q``); it is restored afterwards.
+    """
+    args = list(sys.argv[1:] if argv is None else argv)
+    if any(a in ("-h", "--help") for a in args):
+        print(doc.strip())
+        return 0
+    setup_logging()
+    log = logging.getLogger(logger)
+    old = log.level
+    try:
+        return int(body(args, log) or 0)
+    except UserError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        log.setLevel(old)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     if not args or args[0] in ("-h", "--help", "help"):

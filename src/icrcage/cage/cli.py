@@ -17,60 +17,30 @@ from __future__ import annotations
 import logging
 import sys
 
-from icrcage.errors import UserError
-
 USAGE = "usage: icrcage cage [object=NAME] [-q] [KEY=VALUE ...]"
-
-
-def parse_args(argv: list[str]) -> tuple[list[str] | None, list[str], bool]:
-    """Split the arguments into (objects or None, overrides, quiet)."""
-    objects, overrides, quiet = None, [], False
-    for arg in argv:
-        if arg in ("-q", "--quiet"):
-            quiet = True
-        elif arg.startswith("object="):
-            objects = [n.strip() for n in arg[len("object="):].strip("[]").split(",") if n.strip()]
-            if not objects:
-                raise UserError("object=: no object name given")
-        elif arg.startswith("-"):
-            raise UserError(f"unknown option {arg!r} ({USAGE})")
-        elif "=" in arg.lstrip("~") or arg.startswith("~"):
-            overrides.append(arg)
-        else:
-            raise UserError(f"unexpected argument {arg!r}: expected KEY=VALUE ({USAGE})")
-    return objects, overrides, quiet
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run ``icrcage cage``; returns the exit status (0, or 2 after an ``error:`` line)."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if any(a in ("-h", "--help") for a in argv):
-        print(__doc__.strip())
-        return 0
-    from icrcage.cli import setup_logging
+    from icrcage.cli import run_stage_cli
 
-    setup_logging()
-    log = logging.getLogger("icrcage.cage")
-    old = log.level
-    try:
-        objects, overrides, quiet = parse_args(argv)
-        log.setLevel(logging.WARNING if quiet else logging.INFO)
-        from icrcage import config
-        from icrcage.cage.stage import check_section, object_names, run_object
+    return run_stage_cli(argv, __doc__, "icrcage.cage", _run)
 
-        cfg = config.compose(overrides)
-        section = check_section(config.stage(cfg, "cage"))
-        features = cfg.get("features") or {}
-        names = objects or object_names(section, features)
-        for name in names:
-            run_object(section, name, contacts=(features.get("contacts") or None),
-                       tracking=cfg.get("tracking"))
-        return 0
-    except UserError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        log.setLevel(old)
+
+def _run(argv: list[str], log: logging.Logger) -> int:
+    from icrcage import config
+    from icrcage.cage.stage import check_section, object_names, run_object
+    from icrcage.cli import parse_stage_args
+
+    own, overrides, quiet = parse_stage_args(argv, USAGE, keys=("object",))
+    log.setLevel(logging.WARNING if quiet else logging.INFO)
+    cfg = config.compose(overrides)
+    section = check_section(config.stage(cfg, "cage"))
+    features = cfg.get("features") or {}
+    for name in own.get("object") or object_names(section, features):
+        run_object(section, name, contacts=(features.get("contacts") or None),
+                   tracking=cfg.get("tracking"))
+    return 0
 
 
 if __name__ == "__main__":

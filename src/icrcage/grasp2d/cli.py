@@ -16,24 +16,7 @@ from __future__ import annotations
 import logging
 import sys
 
-from icrcage.errors import UserError
-
 USAGE = "usage: icrcage features [-q] [KEY=VALUE ...]"
-
-
-def parse_args(argv: list[str]) -> tuple[list[str], bool]:
-    """Split the arguments into (overrides, quiet)."""
-    overrides, quiet = [], False
-    for arg in argv:
-        if arg in ("-q", "--quiet"):
-            quiet = True
-        elif arg.startswith("-"):
-            raise UserError(f"unknown option {arg!r} ({USAGE})")
-        elif "=" in arg.lstrip("~") or arg.startswith("~"):
-            overrides.append(arg)
-        else:
-            raise UserError(f"unexpected argument {arg!r}: expected KEY=VALUE ({USAGE})")
-    return overrides, quiet
 
 
 def compose_config(overrides: list[str]) -> dict:
@@ -45,28 +28,20 @@ def compose_config(overrides: list[str]) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     """Run ``icrcage features``; returns the exit status (0, or 2 after an ``error:`` line)."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if any(a in ("-h", "--help") for a in argv):
-        print(__doc__.strip())
-        return 0
-    from icrcage.cli import setup_logging
+    from icrcage.cli import run_stage_cli
 
-    setup_logging()
-    log = logging.getLogger("icrcage.grasp2d")
-    old = log.level
-    try:
-        overrides, quiet = parse_args(argv)
-        log.setLevel(logging.WARNING if quiet else logging.INFO)
-        cfg = compose_config(overrides)
-        from icrcage.grasp2d.stage import run_stage
+    return run_stage_cli(argv, __doc__, "icrcage.grasp2d", _run)
 
-        run_stage(cfg["features"], tracking=cfg.get("tracking"))
-        return 0
-    except UserError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        log.setLevel(old)
+
+def _run(argv: list[str], log: logging.Logger) -> int:
+    from icrcage.cli import parse_stage_args
+    from icrcage.grasp2d.stage import run_stage
+
+    _, overrides, quiet = parse_stage_args(argv, USAGE)
+    log.setLevel(logging.WARNING if quiet else logging.INFO)
+    cfg = compose_config(overrides)
+    run_stage(cfg["features"], tracking=cfg.get("tracking"))
+    return 0
 
 
 if __name__ == "__main__":

@@ -44,26 +44,10 @@ class _Formatter(logging.Formatter):
 
 def parse_args(argv: list[str]) -> tuple[list[str] | None, str | None, list[str], bool]:
     """Split the arguments into (objects or None, out dir or None, overrides, quiet)."""
-    objects, out, overrides, quiet = None, None, [], False
-    for arg in argv:
-        if arg in ("-q", "--quiet"):
-            quiet = True
-        elif arg.startswith("object="):
-            names = [n.strip() for n in arg[len("object="):].strip("[]").split(",") if n.strip()]
-            if not names:
-                raise UserError("object=: no object name given")
-            objects = (objects or []) + names
-        elif arg.startswith("out="):
-            out = arg[len("out="):]
-            if not out:
-                raise UserError("out=: no folder given")
-        elif arg.startswith("-"):
-            raise UserError(f"unknown option {arg!r} ({USAGE})")
-        elif "=" in arg.lstrip("~") or arg.startswith("~"):
-            overrides.append(arg)
-        else:
-            raise UserError(f"unexpected argument {arg!r}: expected KEY=VALUE ({USAGE})")
-    return objects, out, overrides, quiet
+    from icrcage.cli import parse_stage_args
+
+    own, overrides, quiet = parse_stage_args(argv, USAGE, keys=("object",), paths=("out",))
+    return own.get("object"), own.get("out"), overrides, quiet
 
 
 def mesh_config(overrides: list[str]) -> dict:

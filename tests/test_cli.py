@@ -1,0 +1,47 @@
+"""The shared frame of the stage command lines (icrcage.cli)."""
+
+import logging
+
+import pytest
+
+from icrcage.cli import parse_stage_args, run_stage_cli
+from icrcage.errors import UserError
+
+USAGE = "usage: icrcage x [object=NAME] [out=DIR] [-q] [KEY=VALUE ...]"
+
+
+def test_parse_stage_args_splits_own_keys_overrides_and_quiet():
+    own, overrides, quiet = parse_stage_args(
+        ["object=a,b", "object=[c]", "out=/tmp/x,y", "x.k=1", "~x.j", "+x.l=[1,2]", "-q"],
+        USAGE, keys=("object",), paths=("out",))
+    assert own == {"object": ["a", "b", "c"], "out": "/tmp/x,y"}
+    assert overrides == ["x.k=1", "~x.j", "+x.l=[1,2]"] and quiet
+    own, overrides, quiet = parse_stage_args(["object=a"], USAGE)  # not a key of this stage
+    assert own == {} and overrides == ["object=a"] and not quiet
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["--bogus"], "unknown option '--bogus'"),
+    (["banana"], "unexpected argument 'banana': expected KEY=VALUE"),
+    (["object="], "object=: no value given"),
+    (["out="], "out=: no value given"),
+])
+def test_parse_stage_args_errors_name_the_argument(argv, message):
+    with pytest.raises(UserError, match=message):
+        parse_stage_args(argv, USAGE, keys=("object",), paths=("out",))
+
+
+def test_run_stage_cli_help_errors_and_log_level(capsys):
+    log = logging.getLogger("icrcage.test_cli")
+    log.setLevel(logging.DEBUG)
+    assert run_stage_cli(["--help"], "the doc\n", log.name, None) == 0
+    assert capsys.readouterr().out == "the doc\n"
+
+    def fails(argv, log):
+        log.setLevel(logging.WARNING)
+        raise UserError(f"{argv[0]}: broken")
+
+    assert run_stage_cli(["x.ply"], "", log.name, fails) == 2
+    assert capsys.readouterr().err.strip().splitlines()[-1] == "error: x.ply: broken"
+    assert log.level == logging.DEBUG  # restored
+    assert run_stage_cli(["a"], "", log.name, lambda argv, log: 3) == 3
