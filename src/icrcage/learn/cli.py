@@ -56,28 +56,21 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Run ``icrcage learn``; returns the exit status (0, or 2 after an ``error:`` line)."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or any(a in ("-h", "--help") for a in argv):
-        print(__doc__.strip())
-        return 0 if argv else 2
-    from icrcage.cli import setup_logging
+    from icrcage.cli import run_stage_cli
 
-    setup_logging()
-    log = logging.getLogger("icrcage.learn")
-    old = log.level
-    try:
-        args = parser().parse_intermixed_args(argv)
-        for o in args.overrides:
-            if "=" not in o.lstrip("~") and not o.startswith("~"):
-                raise UserError(f"unexpected argument {o!r}: expected KEY=VALUE")
-        log.setLevel(logging.WARNING if args.quiet else logging.INFO)
-        run(args)
-        return 0
-    except UserError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        log.setLevel(old)
+    return run_stage_cli(argv, __doc__, "icrcage.learn", _run)
+
+
+def _run(argv: list[str], log: logging.Logger) -> int:
+    if not argv:
+        raise UserError(f"icrcage learn: name a step ({', '.join(STEPS)}); --help shows them")
+    args = parser().parse_intermixed_args(argv)
+    for o in args.overrides:
+        if "=" not in o.lstrip("~") and not o.startswith("~"):
+            raise UserError(f"unexpected argument {o!r}: expected KEY=VALUE")
+    log.setLevel(logging.WARNING if args.quiet else logging.INFO)
+    run(args)
+    return 0
 
 
 def run(args) -> None:
