@@ -356,16 +356,9 @@ def stage_run(
         all_tags["mlflow.parentRunId"] = parent
     if os.environ.get(ENV_SLURM_JOB):  # a cluster job: which one (the cluster's log, sacct, ...)
         all_tags[TAG_SLURM_JOB] = os.environ[ENV_SLURM_JOB]
-    run = _retry(c.create_run, experiment_id, run_name=run_name or stage, tags=all_tags)
-    handle = StageRun(c, run.info.run_id)
-    _log.debug("tracking: %s run %s (parent %s)", stage, handle.run_id, parent)
-    status = "FAILED"
-    try:
-        handle.log_params(params or {})
+    with _open_run(c, experiment_id, run_name or stage, all_tags, params) as handle:
+        _log.debug("tracking: %s run %s (parent %s)", stage, handle.run_id, parent)
         yield handle
-        status = "FINISHED"
-    finally:
-        _retry(c.set_terminated, handle.run_id, status)
 
 
 @contextlib.contextmanager
@@ -386,7 +379,15 @@ def child_run(
     c = parent._client
     experiment_id = _retry(c.get_run, parent.run_id).info.experiment_id
     all_tags = {"mlflow.parentRunId": parent.run_id, **{k: str(v) for k, v in (tags or {}).items()}}
-    run = _retry(c.create_run, experiment_id, run_name=run_name, tags=all_tags)
+    with _open_run(c, experiment_id, run_name, all_tags, params) as handle:
+        yield handle
+
+
+@contextlib.contextmanager
+def _open_run(c, experiment_id: str, run_name: str, tags: Mapping[str, str],
+              params: Mapping[str, Any] | None) -> Iterator[StageRun]:
+    """Create a run, log ``params``, yield it; close it FINISHED, or FAILED on an error."""
+    run = _retry(c.create_run, experiment_id, run_name=run_name, tags=dict(tags))
     handle = StageRun(c, run.info.run_id)
     status = "FAILED"
     try:

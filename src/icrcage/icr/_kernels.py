@@ -236,14 +236,8 @@ def reference_update_a(a_ptr, a_word, a_bits, adj_ptr, adj_idx, w):
 
 
 @njit(inline="always", cache=True)
-def _may_pass(a, normals, centres, radii, g, g_centre, g_radius, g_axis, g_cos_pair, g_cos_dir,
-              g_sin_dir, cos_dir, sin_dir, d):
-    """False when no pair of element ``a`` and group ``g`` can be in S^0 (see s0_upper_pruned)."""
-    dot_n = 0.0
-    for c in range(d):
-        dot_n -= normals[a, c] * g_axis[g, c]
-    if dot_n < g_cos_pair[g]:
-        return False
+def _centre_terms(a, normals, centres, g, g_centre, g_axis, d):
+    """|D|^2, D . n_a and D . axis_g for D = centre of group ``g`` - centre of element ``a``."""
     dist2 = 0.0
     dot_a = 0.0
     dot_y = 0.0
@@ -252,6 +246,19 @@ def _may_pass(a, normals, centres, radii, g, g_centre, g_radius, g_axis, g_cos_p
         dist2 += dc * dc
         dot_a += dc * normals[a, c]
         dot_y += dc * g_axis[g, c]
+    return dist2, dot_a, dot_y
+
+
+@njit(inline="always", cache=True)
+def _may_pass(a, normals, centres, radii, g, g_centre, g_radius, g_axis, g_cos_pair, g_cos_dir,
+              g_sin_dir, cos_dir, sin_dir, d):
+    """False when no pair of element ``a`` and group ``g`` can be in S^0 (see s0_upper_pruned)."""
+    dot_n = 0.0
+    for c in range(d):
+        dot_n -= normals[a, c] * g_axis[g, c]
+    if dot_n < g_cos_pair[g]:
+        return False
+    dist2, dot_a, dot_y = _centre_terms(a, normals, centres, g, g_centre, g_axis, d)
     dist = np.sqrt(dist2)
     reach = radii[a] + g_radius[g]
     if dist > reach * (1.0 + 1e-9):
@@ -272,14 +279,7 @@ def _must_pass(a, normals, centres, radii, g, g_centre, g_radius, g_axis, g_cos_
     """True when every pair of element ``a`` and group ``g`` is in S^0 (see s0_upper_pruned)."""
     if g_cos_acc[g] < -1.5:
         return False
-    dist2 = 0.0
-    dot_a = 0.0
-    dot_y = 0.0
-    for c in range(d):
-        dc = g_centre[g, c] - centres[a, c]
-        dist2 += dc * dc
-        dot_a += dc * normals[a, c]
-        dot_y += dc * g_axis[g, c]
+    dist2, dot_a, dot_y = _centre_terms(a, normals, centres, g, g_centre, g_axis, d)
     # s_a = seg . n_a and s_b = -seg . n_b take the signs of dot_a and -dot_y: they must agree
     if not dot_a * dot_y < 0.0:
         return False
@@ -302,14 +302,7 @@ def _pair_must_pass(a, b, normals, centres, radii, cos_acc, sin_acc, d):
     """True when elements ``a`` and ``b`` pass whatever their points inside their bounding
     spheres: :func:`_must_pass` with ``b`` as a group of one (no normal cone). Much cheaper than
     the 9 vertex pairs of :func:`fc_elements` on the many clear-cut pairs."""
-    dist2 = 0.0
-    dot_a = 0.0
-    dot_b = 0.0
-    for c in range(d):
-        dc = centres[b, c] - centres[a, c]
-        dist2 += dc * dc
-        dot_a += dc * normals[a, c]
-        dot_b += dc * normals[b, c]
+    dist2, dot_a, dot_b = _centre_terms(a, normals, centres, b, centres, normals, d)
     if not dot_a * dot_b < 0.0:
         return False
     dist = np.sqrt(dist2)
