@@ -42,7 +42,11 @@ SCRIPT = REPO / "scripts" / "slurm-local.sh"
 PARTITION = "local"
 QUICK = "overrides=experiment=quick"
 #: the quick DAG: jobs submitted to Slurm per rule (tables: localrules; all: no command)
-REMOTE_JOBS = {"mesh": 3, "icr": 18, "figures": 3, "features": 1}
+#: jobs of the quick experiment submitted to Slurm, by rule ...
+REMOTE_JOBS = {"mesh": 3, "icr": 18, "figures": 3, "features": 1, "cage": 4, "learn_cv": 2,
+               "learn_ablation": 1, "learn_predict": 1, "learn_tables": 1, "learn_figures": 1}
+#: ... and their MLflow stage runs, by stage (every learn_* job is a "learn" run)
+REMOTE_RUNS = {"mesh": 3, "icr": 18, "figures": 3, "features": 1, "cage": 4, "learn": 6}
 LOCAL_RULES = {"tables"}
 SLURM_COMMANDS = ("sbatch", "squeue", "sinfo", "scancel", "scontrol", "sacct", "srun", "salloc",
                   "sacctmgr", "sshare", "sstat", "sprio", "sview", "strigger", "sattach", "sbcast",
@@ -125,7 +129,9 @@ def test_profile_resources_dry_run(tmp_path):
             assert f"slurm_partition={PARTITION}" in r, (rule, r)
     runtimes = {rule: {re.search(r"runtime=(\d+)", r)[1] for r in v} for rule, v in resources.items()}
     assert runtimes == {"mesh": {"20"}, "icr": {"120"}, "figures": {"10"}, "features": {"30"},
-                        "tables": {"60"}}
+                        "tables": {"60"}, "cage": {"30"}, "learn_cv": {"60"},
+                        "learn_ablation": {"60"}, "learn_predict": {"30"},
+                        "learn_tables": {"15"}, "learn_figures": {"15"}}
     for r in resources["icr"]:
         assert "mem_mb=<TBD>" in r and "gpu=0" in r, r
     # a cuda variant asks for one GPU, of the model named by $ICRCAGE_GPU_MODEL
@@ -310,7 +316,11 @@ def test_every_job_went_through_slurm(slurm_run):
     parent = parents[0].info.run_id
     assert tracking.TAG_SLURM_JOB not in parents[0].data.tags
     children = [r for r in runs if r.data.tags.get("mlflow.parentRunId") == parent]
-    assert len(runs) == 1 + len(children), "a stage run is not nested under the parent"
+    # the learning jobs' fold runs sit one level lower, under their job's run
+    ids = {r.info.run_id for r in children}
+    folds = [r for r in runs if r.data.tags.get("mlflow.parentRunId") in ids]
+    assert folds and all(r.data.tags["icrcage.stage"] == "learn.fold" for r in folds)
+    assert len(runs) == 1 + len(children) + len(folds), "a stage run is not nested under the parent"
     tagged: dict[str, list[str]] = {}
     for r in children:
         assert r.info.status == "FINISHED", r.info.run_name
@@ -321,7 +331,7 @@ def test_every_job_went_through_slurm(slurm_run):
         else:
             assert job in slurm_ids, (stage, job)
             tagged.setdefault(stage, []).append(job)
-    assert {k: len(v) for k, v in tagged.items()} == REMOTE_JOBS
+    assert {k: len(v) for k, v in tagged.items()} == REMOTE_RUNS
     assert sorted(j for v in tagged.values() for j in v) == sorted(slurm_ids)
 
 

@@ -38,6 +38,18 @@ set-resources:
     runtime: 10
   features:                    # the 2D feature stage, one job
     runtime: 30
+  cage:                        # one object's 4,950 grasps: minutes on one core (the ring ~4)
+    runtime: 30
+  learn_cv:                    # one structure x 10 folds on D_S: minutes on one core
+    runtime: 60
+  learn_ablation:              # the best structure without one feature, 10 folds
+    runtime: 60
+  learn_predict:               # the best structure on all of a dataset's rows
+    runtime: 30
+  learn_tables:                # Tables 6, 7, 11, the comparisons, Figures 17-18
+    runtime: 15
+  learn_figures:               # the best grasps of every object
+    runtime: 15
 
 # Executor plugin settings (snakemake --help, "slurm" section)
 slurm-status-command: squeue   # no accounting database needed (sacct needs slurmdbd)
