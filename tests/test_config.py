@@ -38,7 +38,7 @@ def test_default_is_paper(paper):
     assert icr["thetas"] == [10, 15, 20]
     assert icr["backend"] == "cpu" and icr["threads"] == 2 and icr["objects"] is None
     assert icr["timing"] == {"backends": ["reference-t1", "cpu-t1", "cpu-t2"], "repeats": 3,
-                             "repeats_by_variant": {"reference-t1": 1}}
+                             "exclusive": True, "repeats_by_variant": {"reference-t1": 1}}
     assert [icfg.timing_repeats(icr, v) for v in ("reference-t1", "cpu-t1", "cpu-t2", "cpu-t16")
             ] == [1, 3, 3, 1]
     assert icr["figure_theta"] == 20
@@ -113,6 +113,7 @@ def test_every_section_round_trips_through_overrides(experiment):
         (["icr.timing.repeats=0"], "repeats"),
         (["icr.timing.repeats_by_variant.reference-t1=0"], "repeats_by_variant.reference-t1"),
         (["icr.timing.repeats_by_variant={gpu: 2}"], "gpu"),
+        (["icr.timing.exclusive=3"], "icr.timing.exclusive"),
     ],
 )
 def test_impossible_values_are_one_line_user_errors(overrides, expected):

@@ -44,10 +44,10 @@ QUICK = "overrides=experiment=quick"
 #: the quick DAG: jobs submitted to Slurm per rule (tables: localrules; all: no command)
 #: jobs of the quick experiment submitted to Slurm, by rule ...
 REMOTE_JOBS = {"mesh": 3, "icr": 18, "figures": 3, "features": 1, "cage": 4, "learn_cv": 2,
-               "learn_ablation": 1, "learn_predict": 1, "learn_tables": 1, "learn_figures": 1}
+               "learn_ablation": 1, "learn_predict": 1, "learn_figures": 1}
 #: ... and their MLflow stage runs, by stage (every learn_* job is a "learn" run)
-REMOTE_RUNS = {"mesh": 3, "icr": 18, "figures": 3, "features": 1, "cage": 4, "learn": 6}
-LOCAL_RULES = {"tables"}
+REMOTE_RUNS = {"mesh": 3, "icr": 18, "figures": 3, "features": 1, "cage": 4, "learn": 5}
+LOCAL_RULES = {"tables", "learn_tables"}
 SLURM_COMMANDS = ("sbatch", "squeue", "sinfo", "scancel", "scontrol", "sacct", "srun", "salloc",
                   "sacctmgr", "sshare", "sstat", "sprio", "sview", "strigger", "sattach", "sbcast",
                   "sreport", "sdiag", "scrontab", "sh5util")
@@ -130,8 +130,8 @@ def test_profile_resources_dry_run(tmp_path):
     runtimes = {rule: {re.search(r"runtime=(\d+)", r)[1] for r in v} for rule, v in resources.items()}
     assert runtimes == {"mesh": {"20"}, "icr": {"120"}, "figures": {"10"}, "features": {"30"},
                         "tables": {"60"}, "cage": {"30"}, "learn_cv": {"60"},
-                        "learn_ablation": {"60"}, "learn_predict": {"30"},
-                        "learn_tables": {"15"}, "learn_figures": {"15"}}
+                        "learn_ablation": {"60"}, "learn_predict": {"30"}, "learn_tables": {"60"},
+                        "learn_figures": {"15"}}
     for r in resources["icr"]:
         assert "mem_mb=<TBD>" in r and "gpu=0" in r, r
     # a cuda variant asks for one GPU, of the model named by $ICRCAGE_GPU_MODEL
@@ -292,6 +292,7 @@ def test_every_job_went_through_slurm(slurm_run):
     local = {rule for rule in rules.values() if rule not in REMOTE_JOBS}
     assert local == LOCAL_RULES | {"all"}, local
     assert re.search(r"^localrule tables:$", out, re.M)
+    assert re.search(r"^localrule learn_tables:$", out, re.M)
     # the plugin's log of each job: written by the job-step executor inside the allocation
     slurm_ids = set()
     for job, (slurm_id, log) in submitted.items():
@@ -326,7 +327,8 @@ def test_every_job_went_through_slurm(slurm_run):
         assert r.info.status == "FINISHED", r.info.run_name
         stage = r.data.tags["icrcage.stage"]
         job = r.data.tags.get(tracking.TAG_SLURM_JOB)
-        if stage in LOCAL_RULES:
+        rule = "learn_tables" if r.data.tags.get("icrcage.learn.step") == "tables" else stage
+        if rule in LOCAL_RULES:
             assert job is None, (stage, job)
         else:
             assert job in slurm_ids, (stage, job)

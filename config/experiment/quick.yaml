@@ -10,6 +10,7 @@ icr:
   thetas: [10, 20]
   timing:
     repeats: 1
+    exclusive: false   # small meshes, timings not reported: let the jobs share the cores
 features:
   known: [circle, square, diamond, hConcaveSmall, vConcaveSmall, ring]
   silhouettes:

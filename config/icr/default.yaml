@@ -6,6 +6,7 @@ objects: null               # objects to run; null = every object of the mesh se
 timing:
   backends: [reference-t1, cpu-t1, cpu-t2]  # variants "<backend>-t<threads>" timed for the tables (+ cuda-t1: the cuda column)
   repeats: 3                # runs per variant; summary.json keeps the median times
+  exclusive: true           # run locally, a timed job reserves every core (nothing else runs beside it)
   # ... except these variants: one reference run takes 10-45 s on a ~20k mesh (857 s for all
   # objects and thetas), so one run each keeps the paper pipeline within the hour;
   # benchmarks/icr_backends.py takes medians of 3 of every variant.

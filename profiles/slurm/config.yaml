@@ -3,8 +3,8 @@
 #   export ICRCAGE_SLURM_PARTITION=<partition>           # see `sinfo -s`
 #   .venv/bin/snakemake --profile profiles/slurm --config overrides="experiment=quick"
 #
-# Every job with a shell command becomes one Slurm job (sbatch; the tables run on the submit host,
-# see `localrules` in workflow/rules/report.smk); the workflow profile profiles/default/ still
+# Every job with a shell command becomes one Slurm job (sbatch; the tables and learn_tables run on the submit
+# host, see `localrules` in workflow/rules/report.smk and learn.smk); the workflow profile profiles/default/ still
 # applies underneath (rerun triggers, printed shell commands). Per-rule resources that follow from
 # the config are set in the rules themselves: icr's threads (= cpus-per-task) from the variant
 # (cpu-t2: 2), its mem_mb from the mesh's triangle count, one GPU for a cuda-* variant
@@ -46,14 +46,12 @@ set-resources:
     runtime: 60
   learn_predict:               # the best structure on all of a dataset's rows
     runtime: 30
-  learn_tables:                # Tables 6, 7, 11, the comparisons, Figures 17-18
-    runtime: 15
   learn_figures:               # the best grasps of every object
     runtime: 15
 
 # Executor plugin settings (snakemake --help, "slurm" section)
 slurm-status-command: squeue   # no accounting database needed (sacct needs slurmdbd)
-slurm-init-seconds-before-status-checks: 20
+slurm-init-seconds-before-status-checks: 5   # then polled at most once a second (above)
 slurm-jobname-prefix: icrcage
 slurm-keep-successful-logs: true   # .snakemake/slurm_logs/rule_<rule>/<wildcards>/<jobid>.log
 slurm-delete-logfiles-older-than: 14

@@ -237,6 +237,8 @@ def validate(cfg: Mapping[str, Any]) -> None:
     repeats = timing.get("repeats")
     if not _is_int(repeats) or repeats < 1:
         raise UserError(f"icr.timing.repeats={repeats!r}: must be an integer >= 1")
+    if not isinstance(timing.get("exclusive", True), bool):
+        raise UserError(f"icr.timing.exclusive={timing.get('exclusive')!r}: must be true or false")
     by_variant = timing.get("repeats_by_variant") or {}
     if not isinstance(by_variant, Mapping):
         raise UserError(f"icr.timing.repeats_by_variant={by_variant!r}: expected a mapping "

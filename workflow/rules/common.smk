@@ -138,9 +138,11 @@ def icr_threads(variant):
 
 
 def icr_job_threads(variant):
-    """Cores a job reserves: a timed variant, run locally, takes them all, so that no other job
-    shares the machine while it is timed; on a cluster it asks for its own threads only."""
-    if variant in ICR["timing"]["backends"] and workflow.local_exec:
+    """Cores a job reserves: a timed variant, run locally, takes them all (icr.timing.exclusive),
+    so that no other job shares the machine while it is timed; on a cluster it asks for its own
+    threads only."""
+    exclusive = ICR["timing"].get("exclusive", True)
+    if exclusive and variant in ICR["timing"]["backends"] and workflow.local_exec:
         return max(icr_threads(variant), workflow.cores)
     return icr_threads(variant)
 

@@ -5,6 +5,11 @@
 # learn_figures draws the best grasps per object (Figures 19-40). See docs/learn.md.
 
 
+# learn_tables only merges small CV results: on a cluster it runs on the submit host.
+localrules:
+    learn_tables,
+
+
 wildcard_constraints:
     structure=r"N_[tm][0-9]+d?",
     dataset=r"[A-Za-z0-9_.+\-]+",
