@@ -283,6 +283,19 @@ def test_quick_mlflow_runs(quick_run):
 
 
 @pytest.mark.workflow
+def test_quick_report_lists_the_tables_and_figures(quick_run):
+    """`snakemake --report` builds one HTML page with every table and figure and its caption."""
+    work, _ = quick_run
+    res = snakemake("--report", "results/report.html", "--config", "overrides=experiment=quick",
+                    cwd=work)
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-4000:]
+    page = (work / "results" / "report.html").read_text(errors="replace")
+    for name in ("table1.csv", "table2.csv", "features.parquet", "table6.csv", "table7.csv",
+                 "fig8_banana.png", "fig2_cage_square.png", "fig18_training_loss.png"):
+        assert name in page, name
+
+
+@pytest.mark.workflow
 def test_quick_rerun_triggers(quick_run):
     """Nothing to redo; a changed key reruns exactly the jobs whose section it touches."""
     work, _ = quick_run
