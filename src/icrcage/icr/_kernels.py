@@ -274,27 +274,35 @@ def _may_pass(a, normals, centres, radii, g, g_centre, g_radius, g_axis, g_cos_p
 
 
 @njit(inline="always", cache=True)
+def _accepts(dist2, dot_a, dot_y, reach, cos_acc, sin_acc, g_cos_acc, g_sin_acc):
+    """The accept test of s0_upper_pruned on the centre terms (:func:`_centre_terms`) of an
+    element and a group: D within theta'' - delta of +-n_a and theta'' - beta - delta of +-axis
+    (cos and sin of theta'' and of theta'' - beta given), with opposite signs."""
+    # s_a = seg . n_a and s_b = -seg . n_b take the signs of dot_a and -dot_y: they must agree
+    if not dot_a * dot_y < 0.0:
+        return False
+    dist = np.sqrt(dist2)
+    if not dist > reach * (1.0 + 1e-9):
+        return False
+    sin_d = reach / dist
+    if sin_d >= sin_acc or sin_d >= g_sin_acc:
+        return False
+    cos_d = np.sqrt(1.0 - sin_d * sin_d)
+    # cos(x - delta) = cos x cos delta + sin x sin delta, x - delta in (0, pi / 2)
+    if abs(dot_a) <= (cos_acc * cos_d + sin_acc * sin_d) * dist:
+        return False
+    return abs(dot_y) > (g_cos_acc * cos_d + g_sin_acc * sin_d) * dist
+
+
+@njit(inline="always", cache=True)
 def _must_pass(a, normals, centres, radii, g, g_centre, g_radius, g_axis, g_cos_acc, g_sin_acc,
                cos_acc, sin_acc, d):
     """True when every pair of element ``a`` and group ``g`` is in S^0 (see s0_upper_pruned)."""
     if g_cos_acc[g] < -1.5:
         return False
     dist2, dot_a, dot_y = _centre_terms(a, normals, centres, g, g_centre, g_axis, d)
-    # s_a = seg . n_a and s_b = -seg . n_b take the signs of dot_a and -dot_y: they must agree
-    if not dot_a * dot_y < 0.0:
-        return False
-    dist = np.sqrt(dist2)
-    reach = radii[a] + g_radius[g]
-    if not dist > reach * (1.0 + 1e-9):
-        return False
-    sin_d = reach / dist
-    if sin_d >= sin_acc or sin_d >= g_sin_acc[g]:
-        return False
-    cos_d = np.sqrt(1.0 - sin_d * sin_d)
-    # cos(x - delta) = cos x cos delta + sin x sin delta, x - delta in (0, pi / 2)
-    if abs(dot_a) <= (cos_acc * cos_d + sin_acc * sin_d) * dist:
-        return False
-    return abs(dot_y) > (g_cos_acc[g] * cos_d + g_sin_acc[g] * sin_d) * dist
+    return _accepts(dist2, dot_a, dot_y, radii[a] + g_radius[g], cos_acc, sin_acc, g_cos_acc[g],
+                    g_sin_acc[g])
 
 
 @njit(inline="always", cache=True)
@@ -303,17 +311,7 @@ def _pair_must_pass(a, b, normals, centres, radii, cos_acc, sin_acc, d):
     spheres: :func:`_must_pass` with ``b`` as a group of one (no normal cone). Much cheaper than
     the 9 vertex pairs of :func:`fc_elements` on the many clear-cut pairs."""
     dist2, dot_a, dot_b = _centre_terms(a, normals, centres, b, centres, normals, d)
-    if not dot_a * dot_b < 0.0:
-        return False
-    dist = np.sqrt(dist2)
-    reach = radii[a] + radii[b]
-    if not dist > reach * (1.0 + 1e-9):
-        return False
-    sin_d = reach / dist
-    if sin_d >= sin_acc:
-        return False
-    lim = (cos_acc * np.sqrt(1.0 - sin_d * sin_d) + sin_acc * sin_d) * dist
-    return abs(dot_a) > lim and abs(dot_b) > lim
+    return _accepts(dist2, dot_a, dot_b, radii[a] + radii[b], cos_acc, sin_acc, cos_acc, sin_acc)
 
 
 @njit(parallel=True, cache=True)
