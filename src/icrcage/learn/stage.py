@@ -620,6 +620,30 @@ def run_tables(section: dict, features: dict, table_path, cage_enabled: bool = F
 # best grasps
 
 
+def _rated(predictions, name: str) -> bool:
+    """Whether ``predictions`` has a finite prediction for a grasp of object ``name``."""
+    import numpy as np
+
+    rows = predictions.loc[predictions["object"] == name, "prediction"]
+    return bool(np.isfinite(rows.to_numpy(dtype=np.float64)).any())
+
+
+def _unrated_figure(object_json: dict, datasets: list[str], path: Path, dpi: int) -> Path:
+    """The object alone, with why no network rates it (instead of its best-grasp panels)."""
+    import numpy as np
+
+    from icrcage.grasp2d.figures import _draw_polygon
+    from icrcage.plotting import pyplot, save_png
+
+    fig, ax = pyplot().subplots(figsize=(3.2, 3.4))
+    _draw_polygon(ax, np.asarray(object_json["vertices"], dtype=np.float64), alpha=0.6)
+    ax.set_title(f"{object_json.get('name', '')}: no prediction", fontsize=9)
+    ax.text(0.5, 0.02, f"the networks of {', '.join(datasets)} use a feature\n"
+            "this object lacks (f_pc: known objects only)", transform=ax.transAxes,
+            ha="center", va="bottom", fontsize=7)
+    return save_png(fig, path, dpi)
+
+
 def run_figures(section: dict, features: dict, objects: list[str], objects_dir,
                 tracking: dict | None = None) -> list[Path]:
     """Figures 19-40: per object, the k best grasps by the network of each dataset."""
@@ -648,8 +672,17 @@ def run_figures(section: dict, features: dict, objects: list[str], objects_dir,
                 raise UserError(f"{path}: missing (run `icrcage features` first)")
             obj = json.loads(path.read_text())
             out = Path(s["figures_dir"]) / f"fig_best_grasps_{name}.png"
-            written.append(best_grasps_figure(obj, preds, out, k=s["best_grasps"]["k"],
-                                              dpi=s["figures"]["dpi"]))
+            # A dataset's network cannot rate an object that lacks one of its features (f_pc
+            # of a silhouette: the cage stage scores the known objects only): no panel for it.
+            usable = {d: p for d, p in preds.items() if _rated(p, name)}
+            for d in sorted(set(preds) - set(usable)):
+                log.warning("learn: %s: no prediction of %s's network (a feature it uses is "
+                            "missing for this object); no panel", name, d)
+            if usable:
+                written.append(best_grasps_figure(obj, usable, out, k=s["best_grasps"]["k"],
+                                                  dpi=s["figures"]["dpi"]))
+            else:
+                written.append(_unrated_figure(obj, sorted(preds), out, s["figures"]["dpi"]))
             run.log_artifact(out, "figures")
         log.info("learn: best-grasp figures of %d objects -> %s", len(objects), s["figures_dir"])
     return written
