@@ -319,8 +319,16 @@ def _permuted(el: Elements, order: np.ndarray):
             np.ascontiguousarray(el.degenerate[order]), indptr, indices.astype(np.int64))
 
 
-def _group_bounds(points, normals, degenerate, size):
+def _group_bounds(centres, radii, normals, degenerate, size):
     """Bounding spheres and normal cones of groups of ``size`` consecutive elements.
+
+    Parameters
+    ----------
+    centres, radii : (n, d), (n,) float64
+      Bounding sphere of each element's extreme points.
+    normals : (n, d) float64
+    degenerate : (n,) bool
+    size : int
 
     Returns
     -------
@@ -332,10 +340,8 @@ def _group_bounds(points, normals, degenerate, size):
     half : (g,) float64
       Half-angle of the cone in radians (pi where the axis is undefined).
     """
-    n, _, d = points.shape
+    n, d = centres.shape
     groups = -(-n // size)
-    centres = points.mean(axis=1)
-    radii = np.sqrt(((points - centres[:, None, :]) ** 2).sum(axis=2)).max(axis=1)
     pad = groups * size - n
     good = np.r_[~degenerate, np.zeros(pad, bool)].reshape(groups, size)
     c = np.r_[centres, np.zeros((pad, d))].reshape(groups, size, d)
@@ -395,8 +401,8 @@ def stable_pairs_cpu(points, normals, degenerate, theta_deg, cos2, threads):
     n = points.shape[0]
     centres = points.mean(axis=1)
     radii = np.sqrt(((points - centres[:, None, :]) ** 2).sum(axis=2)).max(axis=1)
-    b_centre, b_radius, b_axis, b_half = _group_bounds(points, normals, degenerate, 64)
-    g_centre, g_radius, g_axis, g_half = _group_bounds(points, normals, degenerate, 8)
+    b_centre, b_radius, b_axis, b_half = _group_bounds(centres, radii, normals, degenerate, 64)
+    g_centre, g_radius, g_axis, g_half = _group_bounds(centres, radii, normals, degenerate, 8)
     theta = math.radians(theta_deg) + PRUNE_MARGIN
     theta_acc = math.radians(theta_deg) - PRUNE_MARGIN
     b_cos_pair, b_cos_dir, b_sin_dir = _reject_bounds(b_half, theta)
