@@ -94,11 +94,91 @@ def test_tables_beside_published_values(feature_table, tmp_path):
     assert len(pred) == 90 and pred["prediction"].between(0, 1).all()
 
 
+def test_grasps_lacking_f_pc_are_rated_by_a_network_without_it(tmp_path, caplog):
+    """An unknown object has no f_pc (the cage stage scores the known objects): with the fallback
+    its grasps get the same structure and seed trained on the same rows without f_pc; without the
+    fallback they stay NaN. The known object's grasps keep the full network either way."""
+    from icrcage.learn.train import GraspQualityRegressor, TrainSettings
+
+    rng = np.random.default_rng(2)
+    n_known, n_unknown = 80, 30
+    n = n_known + n_unknown
+    t = pd.DataFrame({"object": ["a"] * n_known + ["u"] * n_unknown,
+                      "kind": ["known"] * n_known + ["unknown"] * n_unknown,
+                      "i": np.arange(n), "j": np.arange(n) + 1})
+    for f in FEATURES8:
+        t[f] = rng.uniform(0, 1, n)
+    t["f_pc"] = np.where(np.arange(n) < n_known, rng.uniform(0, 1, n), np.nan)
+    t["label_D_S"] = np.where(np.arange(n) < n_known,
+                              np.clip(0.5 * t["f_lm"] + 0.4 * t["f_pc"], 0, 1), np.nan)
+    path = tmp_path / "features.parquet"
+    t.to_parquet(path)
+    section = {**SECTION, "out_dir": str(tmp_path / "learn")}
+    off = {"enabled": False}
+    stage.run_predict(section, FEATURES_SECTION, path, "D_S", tracking=off)
+    pred = pd.read_parquet(tmp_path / "learn" / "predictions" / "D_S.parquet")
+    known, unknown = pred["object"] == "a", pred["object"] == "u"
+    assert pred["prediction"].between(0, 1).all()
+    assert set(pred.loc[known, "missing"]) == {""} and set(pred.loc[unknown, "missing"]) == {"f_pc"}
+    models = torch_load(tmp_path / "learn" / "models" / "D_S.pt")
+    assert [m.features_ for m in models] == [FEATURES8 + ["f_pc"], FEATURES8]
+    settings = TrainSettings.from_section(stage.merged(section)["train"])
+    X = t[FEATURES8].to_numpy()
+    alone = GraspQualityRegressor("N_t5d", settings, random_state=0).fit(X[:n_known],
+                                                                         t["label_D_S"][:n_known])
+    np.testing.assert_allclose(pred.loc[unknown, "prediction"], alone.predict(X[n_known:]),
+                               rtol=1e-6)
+    full = models[0].predict(t[FEATURES8 + ["f_pc"]].to_numpy()[:n_known])
+    np.testing.assert_allclose(pred.loc[known, "prediction"], full, rtol=1e-6)
+    # the best-grasp panel says which network rated the object
+    angles = np.linspace(0, 2 * np.pi, n + 1, endpoint=False)
+    ring = np.c_[np.cos(angles), np.sin(angles)]
+    objects = {name: {"name": name, "vertices": ring.tolist(), "contacts": {"points": ring.tolist()}}
+               for name in ("a", "u")}
+    from icrcage.learn.best_grasps import draw_best_grasps
+
+    titles = {name: draw_best_grasps(obj, {"D_S": pred}, k=5).axes[0].get_title()
+              for name, obj in objects.items()}
+    assert "without" not in titles["a"] and "(network without f_pc)" in titles["u"]
+
+    section["predict"] = {"fallback": False}
+    stage.run_predict(section, FEATURES_SECTION, path, "D_S", tracking=off)
+    pred = pd.read_parquet(tmp_path / "learn" / "predictions" / "D_S.parquet")
+    assert pred.loc[unknown, "prediction"].isna().all()
+    assert set(pred.loc[unknown, "missing"]) == {"f_pc"}
+    np.testing.assert_allclose(pred.loc[known, "prediction"], full, rtol=1e-6)
+    assert len(torch_load(tmp_path / "learn" / "models" / "D_S.pt")) == 1
+    # no network rates "u" now: a note figure instead of its panel, and a warning naming it
+    for name, obj in objects.items():
+        (tmp_path / "objects" / f"{name}.json").parent.mkdir(exist_ok=True)
+        (tmp_path / "objects" / f"{name}.json").write_text(json.dumps(obj))
+    section["figures_dir"] = str(tmp_path / "figures")
+    with caplog.at_level("WARNING", logger="icrcage.learn"):
+        written = stage.run_figures(section, FEATURES_SECTION, ["a", "u"], tmp_path / "objects",
+                                    tracking=off)
+    assert [p.name for p in written] == ["fig_best_grasps_a.png", "fig_best_grasps_u.png"]
+    assert all(p.is_file() for p in written)
+    assert [r.getMessage().split(":")[1].strip() for r in caplog.records] == ["u"]
+
+
+def torch_load(path):
+    """The networks of a ``models/<dataset>.pt`` file."""
+    import io
+
+    import torch
+
+    from icrcage.learn.train import GraspQualityRegressor
+
+    files = torch.load(io.BytesIO(path.read_bytes()), weights_only=False)
+    return [GraspQualityRegressor.from_bytes(f) for f in files]
+
+
 @pytest.mark.parametrize("key,value,message", [
     ("folds", 1, "learn.folds=1: must be an integer >= 2"),
     ("best", "N_m20d", "learn.best=N_m20d: must be one of learn.structures"),
     ("structures", ["N_t7"], "unknown network structure 'N_t7'"),
     ("threads", 0, "learn.threads=0: must be an integer >= 1"),
+    ("predict", {"fallback": "yes"}, "learn.predict.fallback='yes': expected true or false"),
 ])
 def test_impossible_values_are_one_line_errors(key, value, message):
     with pytest.raises(UserError, match=message.replace("[", r"\[")) as exc:

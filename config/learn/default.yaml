@@ -25,6 +25,9 @@ train:
 ablation:
   enabled: true             # Table 11: the best structure with one feature removed at a time
   features: null            # null: the eight thesis features, and f_pc when the cage stage runs
+predict:
+  fallback: true            # grasps lacking a feature of the network (f_pc of a silhouette): the
+                            # same structure trained on the same rows without it rates them
 best_grasps:
   k: 20                     # grasps drawn per panel (thesis: the best 20)
 compare:

@@ -73,7 +73,7 @@ rule learn_predict:
     log:
         "results/logs/learn/predict_{dataset}.log",
     params:
-        config=learn_overrides("best", "train", "seed", "threads", "combinations"),
+        config=learn_overrides("best", "train", "seed", "threads", "combinations", "predict"),
     threads: LEARN_SECTION["threads"]
     conda:
         "../envs/icrcage.yaml"

@@ -152,7 +152,11 @@ def draw_best_grasps(object_json: dict, predictions: Mapping[str, pd.DataFrame],
         ax.plot(points[ends, 0], points[ends, 1], "o", color="white", mec="black", mew=0.6,
                 ms=3.5)
         q = best["prediction"].to_numpy(dtype=np.float64)
-        ax.set_title(f"{name}: {dataset}\n{len(best)} best, "
+        # grasps rated by the dataset's network trained without features they lack (f_pc)
+        lacked = sorted({f for m in best.get("missing", pd.Series(dtype=str)) if m
+                         for f in str(m).split(",")})
+        without = f" (network without {', '.join(lacked)})" if lacked else ""
+        ax.set_title(f"{name}: {dataset}{without}\n{len(best)} best, "
                      f"predicted {q.min():.3f}–{q.max():.3f}", fontsize=8)
     bar = fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=panels, shrink=0.8,
                        ticks=sorted({1, *range(5, int(k) + 1, 5), int(k)}))

@@ -7,8 +7,9 @@ Steps, each one ``icrcage learn <step>`` and one kind of Snakemake job:
   (object, i, j, label, fold, prediction: the out-of-fold predictions) and ``models.pt`` (the
   fold networks) under :func:`cv_dir`;
 * ``predict``: the best structure trained on every row of a dataset, predicting every grasp of the
-  feature table: ``<out_dir>/predictions/<dataset>.parquet`` (object, i, j, prediction) and
-  ``<out_dir>/models/<dataset>.pt``;
+  feature table: ``<out_dir>/predictions/<dataset>.parquet`` (object, i, j, prediction, missing)
+  and ``<out_dir>/models/<dataset>.pt`` (a list of networks: the dataset's, then one per set of
+  features some grasps lack, e.g. f_pc of the silhouettes, trained on the same rows without them);
 * ``tables``: merges the CV results into Tables 6, 7, 11 and the comparisons (``compare_*``),
   beside the published values (package data), and draws Figures 17 and 18;
 * ``figures``: the best grasps per object (Figures 19–40).
@@ -53,6 +54,7 @@ DEFAULTS: dict = {
         "dtype": "float32",
     },
     "ablation": {"enabled": True, "features": None},
+    "predict": {"fallback": True},
     "best_grasps": {"k": 20},
     "compare": {"datasets": None},
     "out_dir": "results/learn",
@@ -94,6 +96,8 @@ def check_section(section: dict) -> None:
     _int(s, "seed", 0)
     _int(s, "threads", 1)
     TrainSettings.from_section(s["train"])
+    if not isinstance(s["predict"]["fallback"], bool):
+        raise UserError(f"learn.predict.fallback={s['predict']['fallback']!r}: expected true or false")
     k = s["best_grasps"]["k"]
     if not isinstance(k, int) or isinstance(k, bool) or k < 1:
         raise UserError(f"learn.best_grasps.k={k!r}: must be an integer >= 1")
@@ -196,10 +200,15 @@ def _parquet(frame) -> bytes:
 
 
 def _models_bytes(models, features) -> bytes:
+    return _models_bytes_raw([m.to_bytes(features) for m in models])
+
+
+def _models_bytes_raw(files: list[bytes]) -> bytes:
+    """One ``torch.save`` file of a list of :meth:`GraspQualityRegressor.to_bytes` files."""
     import torch
 
     buf = io.BytesIO()
-    torch.save([m.to_bytes(features) for m in models], buf)
+    torch.save(list(files), buf)
     return buf.getvalue()
 
 
@@ -306,9 +315,29 @@ def run_cv(section: dict, features: dict, table_path, dataset: str, structure_na
 # predict
 
 
+def _missing_patterns(finite, complete):
+    """The distinct rows of ``finite`` (n, f) bool among the incomplete rows, each with its rows.
+
+    Returns a list of ``(columns, rows)``: ``columns`` (f,) bool, the features those grasps have;
+    ``rows`` (n,) bool, the grasps with exactly that pattern. Patterns with no feature are left out.
+    """
+    incomplete = ~complete
+    if not incomplete.any():
+        return []
+    patterns = np.unique(finite[incomplete], axis=0)
+    return [(p, incomplete & (finite == p).all(axis=1)) for p in patterns if p.any()]
+
+
 def run_predict(section: dict, features: dict, table_path, dataset: str, out=None, model_out=None,
                 tracking: dict | None = None) -> Path:
-    """Train the best structure on every row of ``dataset``; predict every grasp of the table."""
+    """Train the best structure on every row of ``dataset``; predict every grasp of the table.
+
+    A grasp that lacks a feature the dataset's network uses (f_pc of a silhouette: the cage stage
+    scores the known objects) is rated, with ``learn.predict.fallback``, by the same structure
+    trained on the same rows without the features it lacks; the column ``missing`` of the
+    predictions names them ("" for the dataset's own network). Without the fallback its
+    prediction is NaN.
+    """
     import pandas as pd
 
     from icrcage.mesh.io import atomic_write
@@ -325,26 +354,48 @@ def run_predict(section: dict, features: dict, table_path, dataset: str, out=Non
     _set_threads(s)
     table = read_table(table_path)
     d, rows, cols, _, X, y = dataset_matrix(table, features, s, dataset)
-    complete = np.isfinite(table[cols].to_numpy(dtype=np.float64)).all(axis=1)
+    X_all = table[cols].to_numpy(dtype=np.float64)
+    finite = np.isfinite(X_all)
+    complete = finite.all(axis=1)
+    fallbacks = _missing_patterns(finite, complete) if s["predict"]["fallback"] else []
     params = {"structure": s["best"], "dataset": dataset, "seed": s["seed"], "train": s["train"],
-              "features": cols, "rows": len(rows)}
+              "features": cols, "rows": len(rows),
+              "fallbacks": [[c for c, f in zip(cols, p) if not f] for p, _ in fallbacks]}
     with stage_run("learn", params=params, tracking=tracking, run_name=f"predict {dataset}",
                    tags={"icrcage.learn.step": "predict", "icrcage.learn.dataset": dataset}) as run:
         model = GraspQualityRegressor(s["best"], settings, random_state=s["seed"]).fit(X, y)
         prediction = np.full(len(table), np.nan)
-        prediction[complete] = model.predict(table.loc[complete, cols].to_numpy(dtype=np.float64))
+        prediction[complete] = model.predict(X_all[complete])
+        # the features each grasp lacks, whether or not a fallback network rates it
+        patterns, which = np.unique(finite, axis=0, return_inverse=True)
+        names = np.array([",".join(c for c, f in zip(cols, p) if not f) for p in patterns],
+                         dtype=object)
+        missing = names[which.ravel()]
+        models = [model.to_bytes(cols)]
+        for pattern, where in fallbacks:
+            kept = [c for c, f in zip(cols, pattern) if f]
+            lacked = [c for c, f in zip(cols, pattern) if not f]
+            fallback = GraspQualityRegressor(s["best"], settings,
+                                             random_state=s["seed"]).fit(X[:, pattern], y)
+            prediction[where] = fallback.predict(X_all[where][:, pattern])
+            models.append(fallback.to_bytes(kept))
+            log.info("learn: %s without %s (train rmse %.4f) rates %d grasps that lack it",
+                     dataset, ",".join(lacked), fallback.loss_curve_[-1], int(where.sum()))
         frame = pd.DataFrame({"object": table["object"].to_numpy(), "i": table["i"].to_numpy(),
-                              "j": table["j"].to_numpy(), "prediction": prediction})
+                              "j": table["j"].to_numpy(), "prediction": prediction,
+                              "missing": missing.astype(str)})
         atomic_write(out, _parquet(frame))
-        atomic_write(model_out, model.to_bytes(cols))
+        atomic_write(model_out, _models_bytes_raw(models))
         run.log_history("train_rmse", model.loss_curve_)
+        rated = int(np.isfinite(prediction).sum())
         run.log_metrics({"train_rmse": model.loss_curve_[-1] if model.loss_curve_ else float("nan"),
-                         "predicted_rows": int(complete.sum())})
+                         "predicted_rows": rated, "fallback_rows": rated - int(complete.sum())})
         run.log_artifact(out)
         run.log_artifact(model_out)
-        log.info("learn: %s on all %d rows of %s (train rmse %.4f): predicted %d grasps -> %s",
+        log.info("learn: %s on all %d rows of %s (train rmse %.4f): predicted %d grasps "
+                 "(%d by a network without a missing feature) -> %s",
                  s["best"], len(rows), dataset, model.loss_curve_[-1] if model.loss_curve_ else math.nan,
-                 int(complete.sum()), out)
+                 rated, rated - int(complete.sum()), out)
     return out
 
 
@@ -639,7 +690,7 @@ def _unrated_figure(object_json: dict, datasets: list[str], path: Path, dpi: int
     _draw_polygon(ax, np.asarray(object_json["vertices"], dtype=np.float64), alpha=0.6)
     ax.set_title(f"{object_json.get('name', '')}: no prediction", fontsize=9)
     ax.text(0.5, 0.02, f"the networks of {', '.join(datasets)} use a feature\n"
-            "this object lacks (f_pc: known objects only)", transform=ax.transAxes,
+            "this object lacks (learn.predict.fallback=false)", transform=ax.transAxes,
             ha="center", va="bottom", fontsize=7)
     return save_png(fig, path, dpi)
 
@@ -672,8 +723,8 @@ def run_figures(section: dict, features: dict, objects: list[str], objects_dir,
                 raise UserError(f"{path}: missing (run `icrcage features` first)")
             obj = json.loads(path.read_text())
             out = Path(s["figures_dir"]) / f"fig_best_grasps_{name}.png"
-            # A dataset's network cannot rate an object that lacks one of its features (f_pc
-            # of a silhouette: the cage stage scores the known objects only): no panel for it.
+            # With learn.predict.fallback=false a dataset's network cannot rate an object that
+            # lacks one of its features (f_pc of a silhouette): no panel for it.
             usable = {d: p for d, p in preds.items() if _rated(p, name)}
             for d in sorted(set(preds) - set(usable)):
                 log.warning("learn: %s: no prediction of %s's network (a feature it uses is "

@@ -123,7 +123,7 @@ class GraspQualityRegressor:
         self.n_features_in_ = X.shape[1]
         self.scaler_ = StandardScaler().fit(X)
         x = torch.as_tensor(self.scaler_.transform(X), dtype=dtype)
-        t = torch.as_tensor(y, dtype=dtype)
+        t = torch.tensor(y, dtype=dtype)  # a copy: y may be a read-only view (pandas)
         gen = torch.Generator().manual_seed(int(self.random_state))
         rng = np.random.default_rng(int(self.random_state))
         t0 = time.perf_counter()
