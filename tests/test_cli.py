@@ -45,3 +45,20 @@ def test_run_stage_cli_help_errors_and_log_level(capsys):
     assert capsys.readouterr().err.strip().splitlines()[-1] == "error: x.ply: broken"
     assert log.level == logging.DEBUG  # restored
     assert run_stage_cli(["a"], "", log.name, lambda argv, log: 3) == 3
+
+
+def test_log_handler_follows_stderr_after_the_first_stream_is_closed(monkeypatch):
+    """The root handler set up once writes to the current sys.stderr, not to a stream that has
+    been closed since (a test's capture, a redirected stderr)."""
+    import io
+
+    from icrcage.cli import setup_logging
+
+    first, second = io.StringIO(), io.StringIO()
+    monkeypatch.setattr("sys.stderr", first)
+    setup_logging()
+    logging.getLogger("icrcage.test").info("to the first stream")
+    first.close()
+    monkeypatch.setattr("sys.stderr", second)
+    logging.getLogger("icrcage.test").info("to the second stream")
+    assert second.getvalue().rstrip().endswith("INFO icrcage.test: to the second stream")

@@ -73,11 +73,28 @@ def usage() -> str:
     return "\n".join(lines)
 
 
+class StderrHandler(logging.StreamHandler):
+    """Writes to whatever ``sys.stderr`` is at each record, not the stream it saw when set up:
+    a handler left on the root logger must not write to a stream that was closed since (pytest's
+    capture of an earlier test, a redirected stderr)."""
+
+    def __init__(self):
+        super().__init__(sys.stderr)
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value):
+        pass
+
+
 def setup_logging(level: int = logging.INFO) -> None:
     """INFO and above to stderr, short format; idempotent."""
     root = logging.getLogger()
     if not any(getattr(h, "_icrcage", False) for h in root.handlers):
-        handler = logging.StreamHandler(sys.stderr)
+        handler = StderrHandler()
         handler.setFormatter(logging.Formatter(LOG_FORMAT, datefmt="%H:%M:%S"))
         handler._icrcage = True  # type: ignore[attr-defined]
         root.addHandler(handler)

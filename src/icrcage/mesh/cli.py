@@ -21,21 +21,6 @@ __all__ = ["main", "parse_args", "mesh_config"]
 USAGE = "usage: icrcage mesh [object=NAME[,NAME...]] [out=DIR] [-q] [KEY=VALUE ...]"
 
 
-class _StderrHandler(logging.StreamHandler):
-    """Writes to whatever ``sys.stderr`` is now, so captured or redirected stderr gets it."""
-
-    def __init__(self):
-        super().__init__(sys.stderr)
-
-    @property
-    def stream(self):
-        return sys.stderr
-
-    @stream.setter
-    def stream(self, value):
-        pass
-
-
 class _Formatter(logging.Formatter):
     def format(self, record):
         prefix = "mesh" if record.levelno < logging.WARNING else record.levelname.lower()
@@ -66,7 +51,9 @@ def main(argv: list[str] | None = None) -> int:
     log = logging.getLogger("icrcage.mesh")
     handler = None
     if not logging.getLogger().handlers and not log.handlers:
-        handler = _StderrHandler()
+        from icrcage.cli import StderrHandler
+
+        handler = StderrHandler()
         handler.setFormatter(_Formatter())
         log.addHandler(handler)
     old_level = log.level

@@ -32,13 +32,10 @@ def load_cfg(overrides: Sequence[str]) -> dict:
     return report_cfg(stage(compose(list(overrides)), "report"))
 
 
-def _setup_logging() -> None:
-    if not logging.getLogger().handlers:
-        logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-
-
 def _run(fn, argv: Sequence[str]) -> int:
-    _setup_logging()
+    from icrcage.cli import setup_logging
+
+    setup_logging()
     try:
         fn(list(argv))
     except UserError as exc:
