@@ -153,12 +153,14 @@ def test_grasps_lacking_f_pc_are_rated_by_a_network_without_it(tmp_path, caplog)
         (tmp_path / "objects" / f"{name}.json").parent.mkdir(exist_ok=True)
         (tmp_path / "objects" / f"{name}.json").write_text(json.dumps(obj))
     section["figures_dir"] = str(tmp_path / "figures")
+    caplog.clear()
     with caplog.at_level("WARNING", logger="icrcage.learn"):
         written = stage.run_figures(section, FEATURES_SECTION, ["a", "u"], tmp_path / "objects",
                                     tracking=off)
     assert [p.name for p in written] == ["fig_best_grasps_a.png", "fig_best_grasps_u.png"]
     assert all(p.is_file() for p in written)
-    assert [r.getMessage().split(":")[1].strip() for r in caplog.records] == ["u"]
+    warned = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert [m.split(":")[1].strip() for m in warned] == ["u"] and "no panel" in warned[0]
 
 
 def torch_load(path):
