@@ -112,13 +112,21 @@ def test_quick_dag_and_sweeps():
                    "icr.timing.backends=[cpu-t1]")["icr"] == 3 * 2 * 2
 
 
-def test_impossible_override_fails_in_one_line():
-    res = snakemake("-n", "--config", "overrides=experiment=quick icr.thetas=[10,95]")
+@pytest.mark.parametrize("overrides,message", [
+    ("icr.thetas=[10,95]", "icr.thetas: theta=95 is outside (0, 90) degrees"),
+    ("icr.figure_theta=15", "icr.figure_theta=15: must be one of icr.thetas=[10, 20]"),
+    ("learn.folds=1", "learn.folds=1: must be an integer >= 2"),
+    ("learn.predict.fallback=maybe", "learn.predict.fallback='maybe': expected true or false"),
+    ("cage.objects=[teapot]", "cage.objects: teapot not among the known 2D objects"),
+    ("features.labels.files=[nope.csv]", "features.labels.files: nope.csv: no such file"),
+])
+def test_impossible_override_fails_in_one_line(overrides, message):
+    """The workflow stops before any job with one `error:` line naming the value, no traceback."""
+    res = snakemake("-n", "--config", f"overrides=experiment=quick {overrides}")
     assert res.returncode != 0
-    assert "icr.thetas: theta=95 is outside (0, 90) degrees" in res.stdout + res.stderr
-    res = snakemake("-n", "--config", "overrides=experiment=quick icr.figure_theta=15")
-    assert res.returncode != 0
-    assert "icr.figure_theta=15: must be one of icr.thetas=[10, 20]" in res.stdout + res.stderr
+    lines = [ln for ln in (res.stdout + res.stderr).splitlines()
+             if ln.strip() and not ln.startswith("Using workflow specific profile")]
+    assert len(lines) == 1 and lines[0].startswith(f"error: {message}"), lines
 
 
 def test_cli_help_lists_stages():

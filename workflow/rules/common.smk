@@ -25,10 +25,26 @@ os.environ.update(
 
 # ---- configuration: composed once, from `--config overrides="key=value ..."` ----------------
 
+
+
+def stop(message):
+    """End the run with one line naming the bad value (a config or input error), no traceback."""
+    sys.exit(f"error: {message}")
+
+
+def checked(function, *args, **kwargs):
+    """``function(*args, **kwargs)``; a UserError (impossible config value, missing input) stops
+    the run with its one line instead of Snakemake's traceback."""
+    try:
+        return function(*args, **kwargs)
+    except UserError as exc:
+        stop(exc)
+
+
 CONFIG_DIR = Path(workflow.basedir) / "config"
-OVERRIDES = icfg.split_overrides(config.get("overrides", ""))
-CFG = icfg.compose(OVERRIDES, config_dir=CONFIG_DIR)
-icfg.validate_dag(CFG)
+OVERRIDES = checked(icfg.split_overrides, config.get("overrides", ""))
+CFG = checked(icfg.compose, OVERRIDES, config_dir=CONFIG_DIR)
+checked(icfg.validate_dag, CFG)
 MESH = icfg.stage(CFG, "mesh")
 ICR = icfg.stage(CFG, "icr")
 REPORT = icfg.stage(CFG, "report")
@@ -53,11 +69,11 @@ envvars:
     tracking.ENV_PARENT,
 
 
-MESH_OBJECTS = object_names(MESH)
+MESH_OBJECTS = checked(object_names, MESH)
 ICR_OBJECTS = list(ICR["objects"] or MESH_OBJECTS)
 _unknown = sorted(set(ICR_OBJECTS) - set(MESH_OBJECTS))
 if _unknown:
-    raise UserError(
+    stop(
         f"icr.objects: {', '.join(_unknown)} not among the mesh objects ({', '.join(MESH_OBJECTS)})"
     )
 THETAS = [icfg.theta_label(t) for t in ICR["thetas"]]
@@ -67,11 +83,11 @@ FIGURE_THETA = icfg.theta_label(ICR["figure_theta"])
 FIGURE_OBJECTS = list(REPORT["figures"]["objects"] or ICR_OBJECTS)
 _unknown = sorted(set(FIGURE_OBJECTS) - set(ICR_OBJECTS))
 if _unknown:
-    raise UserError(
+    stop(
         f"report.figures.objects: {', '.join(_unknown)} not among the ICR objects ({', '.join(ICR_OBJECTS)})"
     )
-FEATURE_FILES = feature_outputs(FEATURES)  # role -> files of the 2D feature stage (chapter 4)
-FEATURE_INPUTS = feature_inputs(FEATURES)  # its polygon files, silhouette images, label files
+FEATURE_FILES = checked(feature_outputs, FEATURES)  # role -> files of the 2D feature stage (chapter 4)
+FEATURE_INPUTS = checked(feature_inputs, FEATURES)  # its polygon files, silhouette images, label files
 
 
 wildcard_constraints:
@@ -198,14 +214,14 @@ def features_overrides():
 from icrcage.cage.settings import output_files as cage_outputs  # noqa: E402
 from icrcage.grasp2d.objects import objects_dir as objects2d_dir  # noqa: E402
 
-CAGE_FILES = cage_outputs(CAGE, FEATURES)  # role -> files: tables (one per object), figures
+CAGE_FILES = checked(cage_outputs, CAGE, FEATURES)  # role -> files: tables (one per object), figures
 _unknown = sorted(
     Path(t).stem
     for t in CAGE_FILES["tables"]
     if not (objects2d_dir() / f"{Path(t).stem}.yaml").is_file()
 )
 if _unknown:
-    raise UserError(
+    stop(
         f"cage.objects: {', '.join(_unknown)} not among the known 2D objects ({objects2d_dir()})"
     )
 CAGE_FIGURES = (
@@ -249,13 +265,17 @@ from icrcage.learn.datasets import SYNTHETIC as LEARN_SYNTHETIC  # noqa: E402
 LEARN_ON = bool(LEARN.get("enabled", False))
 LEARN_SECTION = learn_stage.merged(LEARN)
 LEARN_DATASETS = (
-    [d.name for d in learn_stage.ds.dataset_list(FEATURES, LEARN_SECTION)] if LEARN_ON else []
+    [d.name for d in checked(learn_stage.ds.dataset_list, FEATURES, LEARN_SECTION)]
+    if LEARN_ON
+    else []
 )
-LEARN_ABLATION = learn_stage.ablation_features(LEARN_SECTION, bool(CAGE.get("enabled", False)))
+LEARN_ABLATION = checked(
+    learn_stage.ablation_features, LEARN_SECTION, bool(CAGE.get("enabled", False))
+)
 LEARN_OBJECTS = [Path(f).stem for f in FEATURE_FILES["objects"]]
-LEARN_FIGURES = learn_stage.figure_files(LEARN_SECTION, LEARN_OBJECTS)
+LEARN_FIGURES = checked(learn_stage.figure_files, LEARN_SECTION, LEARN_OBJECTS)
 if LEARN_ON and LEARN_SYNTHETIC not in LEARN_DATASETS:
-    raise UserError("learn: Table 6 needs D_S (features.labels.synthetic=true, D_S in learn.datasets)")
+    stop("learn: Table 6 needs D_S (features.labels.synthetic=true, D_S in learn.datasets)")
 
 
 def learn_cv_files(dataset, structure, drop=None):

@@ -373,8 +373,12 @@ def input_files(section: dict | None) -> list[str]:
     out = [str(folder / f"{name}.yaml") for name in section["known"] or []]
     out += [src for _, src, _ in silhouette_sources(section["silhouettes"])
             if not src.startswith("skimage.data.")]
-    out += [str(p) for p in section["labels"].get("files") or []]
-    return out
+    labels = [str(p) for p in section["labels"].get("files") or []]
+    missing = [p for p in labels if not Path(p).is_file()]
+    if missing:
+        # the user's survey files: nothing in the workflow makes them, so say so up front
+        raise UserError(f"features.labels.files: {', '.join(missing)}: no such file")
+    return out + labels
 
 
 def check_section(section: dict) -> None:
