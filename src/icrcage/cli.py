@@ -101,6 +101,11 @@ def setup_logging(level: int = logging.INFO) -> None:
     root.setLevel(level)
 
 
+def is_override(arg: str) -> bool:
+    """Whether ``arg`` is a Hydra override: ``KEY=VALUE``, ``+KEY=VALUE`` or ``~KEY``."""
+    return "=" in arg.lstrip("~") or arg.startswith("~")
+
+
 def parse_stage_args(argv: Sequence[str], usage: str, keys: Sequence[str] = (),
                      paths: Sequence[str] = ()) -> tuple[dict, list[str], bool]:
     """Split a stage's arguments into its own ``KEY=a,b`` arguments, Hydra overrides and ``-q``.
@@ -141,7 +146,7 @@ def parse_stage_args(argv: Sequence[str], usage: str, keys: Sequence[str] = (),
             own[key] = own.get(key, []) + values
         elif arg.startswith("-"):
             raise UserError(f"unknown option {arg!r} ({usage})")
-        elif "=" in arg.lstrip("~") or arg.startswith("~"):
+        elif is_override(arg):
             overrides.append(arg)
         else:
             raise UserError(f"unexpected argument {arg!r}: expected KEY=VALUE ({usage})")

@@ -65,8 +65,10 @@ def _run(argv: list[str], log: logging.Logger) -> int:
     if not argv:
         raise UserError(f"icrcage learn: name a step ({', '.join(STEPS)}); --help shows them")
     args = parser().parse_intermixed_args(argv)
+    from icrcage.cli import is_override
+
     for o in args.overrides:
-        if "=" not in o.lstrip("~") and not o.startswith("~"):
+        if not is_override(o):
             raise UserError(f"unexpected argument {o!r}: expected KEY=VALUE")
     log.setLevel(logging.WARNING if args.quiet else logging.INFO)
     run(args)

@@ -315,19 +315,6 @@ def run_cv(section: dict, features: dict, table_path, dataset: str, structure_na
 # predict
 
 
-def _missing_patterns(finite, complete):
-    """The distinct rows of ``finite`` (n, f) bool among the incomplete rows, each with its rows.
-
-    Returns a list of ``(columns, rows)``: ``columns`` (f,) bool, the features those grasps have;
-    ``rows`` (n,) bool, the grasps with exactly that pattern. Patterns with no feature are left out.
-    """
-    incomplete = ~complete
-    if not incomplete.any():
-        return []
-    patterns = np.unique(finite[incomplete], axis=0)
-    return [(p, incomplete & (finite == p).all(axis=1)) for p in patterns if p.any()]
-
-
 def run_predict(section: dict, features: dict, table_path, dataset: str, out=None, model_out=None,
                 tracking: dict | None = None) -> Path:
     """Train the best structure on every row of ``dataset``; predict every grasp of the table.
@@ -355,32 +342,31 @@ def run_predict(section: dict, features: dict, table_path, dataset: str, out=Non
     table = read_table(table_path)
     d, rows, cols, _, X, y = dataset_matrix(table, features, s, dataset)
     X_all = table[cols].to_numpy(dtype=np.float64)
-    finite = np.isfinite(X_all)
-    complete = finite.all(axis=1)
-    fallbacks = _missing_patterns(finite, complete) if s["predict"]["fallback"] else []
+    # the distinct patterns of present features: all present -> the dataset's own network; some
+    # -> a fallback network on those; none -> no prediction
+    patterns, which = np.unique(np.isfinite(X_all), axis=0, return_inverse=True)
+    which = which.ravel()
+    lacked = [[c for c, f in zip(cols, p) if not f] for p in patterns]
+    missing = np.array([",".join(names) for names in lacked], dtype=object)[which]
+    complete = patterns.all(axis=1)[which]
+    fallbacks = ([k for k, p in enumerate(patterns) if p.any() and not p.all()]
+                 if s["predict"]["fallback"] else [])
     params = {"structure": s["best"], "dataset": dataset, "seed": s["seed"], "train": s["train"],
-              "features": cols, "rows": len(rows),
-              "fallbacks": [[c for c, f in zip(cols, p) if not f] for p, _ in fallbacks]}
+              "features": cols, "rows": len(rows), "fallbacks": [lacked[k] for k in fallbacks]}
     with stage_run("learn", params=params, tracking=tracking, run_name=f"predict {dataset}",
                    tags={"icrcage.learn.step": "predict", "icrcage.learn.dataset": dataset}) as run:
         model = GraspQualityRegressor(s["best"], settings, random_state=s["seed"]).fit(X, y)
         prediction = np.full(len(table), np.nan)
         prediction[complete] = model.predict(X_all[complete])
-        # the features each grasp lacks, whether or not a fallback network rates it
-        patterns, which = np.unique(finite, axis=0, return_inverse=True)
-        names = np.array([",".join(c for c, f in zip(cols, p) if not f) for p in patterns],
-                         dtype=object)
-        missing = names[which.ravel()]
         models = [model.to_bytes(cols)]
-        for pattern, where in fallbacks:
-            kept = [c for c, f in zip(cols, pattern) if f]
-            lacked = [c for c, f in zip(cols, pattern) if not f]
+        for k in fallbacks:
+            pattern, where = patterns[k], which == k
             fallback = GraspQualityRegressor(s["best"], settings,
                                              random_state=s["seed"]).fit(X[:, pattern], y)
             prediction[where] = fallback.predict(X_all[where][:, pattern])
-            models.append(fallback.to_bytes(kept))
+            models.append(fallback.to_bytes([c for c, f in zip(cols, pattern) if f]))
             log.info("learn: %s without %s (train rmse %.4f) rates %d grasps that lack it",
-                     dataset, ",".join(lacked), fallback.loss_curve_[-1], int(where.sum()))
+                     dataset, missing[where][0], fallback.loss_curve_[-1], int(where.sum()))
         frame = pd.DataFrame({"object": table["object"].to_numpy(), "i": table["i"].to_numpy(),
                               "j": table["j"].to_numpy(), "prediction": prediction,
                               "missing": missing.astype(str)})
