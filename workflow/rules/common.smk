@@ -26,7 +26,6 @@ os.environ.update(
 # ---- configuration: composed once, from `--config overrides="key=value ..."` ----------------
 
 
-
 def stop(message):
     """End the run with one line naming the bad value (a config or input error), no traceback."""
     sys.exit(f"error: {message}")
