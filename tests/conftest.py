@@ -25,6 +25,18 @@ _RUN_ENV_DROP = ("MLFLOW_TRACKING_URI", "ICRCAGE_PARENT_RUN_ID", "ICRCAGE_TRACKI
 
 
 @pytest.fixture(scope="session", autouse=True)
+def private_config_cache(tmp_path_factory):
+    """Composed trees go to a throw-away folder (inherited by the workflows the tests start)."""
+    saved = os.environ.get("ICRCAGE_CONFIG_CACHE")
+    os.environ["ICRCAGE_CONFIG_CACHE"] = str(tmp_path_factory.mktemp("config-cache"))
+    yield
+    if saved is None:
+        os.environ.pop("ICRCAGE_CONFIG_CACHE", None)
+    else:
+        os.environ["ICRCAGE_CONFIG_CACHE"] = saved
+
+
+@pytest.fixture(scope="session", autouse=True)
 def private_tracking_store(tmp_path_factory):
     store = tmp_path_factory.mktemp("mlflow") / "mlflow.db"
     keys = ("MLFLOW_TRACKING_URI", "ICRCAGE_PARENT_RUN_ID", "ICRCAGE_MLFLOW_ARTIFACTS")

@@ -139,6 +139,68 @@ def test_config_dir_env(tmp_path, monkeypatch):
         icfg.compose([])
 
 
+def _tree(root, experiment_text="name: x\nicr:\n  thetas: [10]\n"):
+    import shutil
+
+    shutil.copytree(icfg.config_dir(), root)
+    (root / "experiment" / "x.yaml").write_text("# @package _global_\n" + experiment_text)
+    return root
+
+
+def test_composed_tree_is_cached_by_content(tmp_path, monkeypatch):
+    cache = tmp_path / "cache"
+    monkeypatch.setenv(icfg.ENV_CONFIG_CACHE, str(cache))
+    root = _tree(tmp_path / "config")
+    first = icfg.compose(["experiment=x", "icr.figure_theta=10"], config_dir=root)
+    files = list(cache.glob("*.json"))
+    assert len(files) == 1 and json.loads(files[0].read_text()) == first
+    # a hit gives the same tree (types included) without Hydra
+    import hydra
+
+    monkeypatch.setattr(hydra, "compose", None)  # a call would fail
+    again = icfg.compose(["experiment=x", "icr.figure_theta=10"], config_dir=root)
+    assert again == first and json.dumps(again) == json.dumps(first)
+    monkeypatch.undo()
+    monkeypatch.setenv(icfg.ENV_CONFIG_CACHE, str(cache))
+    # another override list, or an edited file, is another key: never a stale tree
+    other = icfg.compose(["experiment=x", "icr.figure_theta=10", "icr.threads=1"],
+                         config_dir=root)
+    assert other["icr"]["threads"] == 1 and len(list(cache.glob("*.json"))) == 2
+    (root / "experiment" / "x.yaml").write_text(
+        "# @package _global_\nname: x\nicr:\n  thetas: [10, 30]\n")
+    edited = icfg.compose(["experiment=x", "icr.figure_theta=10"], config_dir=root)
+    assert edited["icr"]["thetas"] == [10, 30] and len(list(cache.glob("*.json"))) == 3
+
+
+def test_cached_tree_is_validated_and_errors_are_not_cached(tmp_path, monkeypatch):
+    cache = tmp_path / "cache"
+    monkeypatch.setenv(icfg.ENV_CONFIG_CACHE, str(cache))
+    root = _tree(tmp_path / "config")
+    with pytest.raises(UserError, match="nope"):  # Hydra's error: nothing kept
+        icfg.compose(["experiment=x", "nope=1"], config_dir=root)
+    assert not list(cache.glob("*.json"))
+    bad = ["experiment=x", "icr.figure_theta=10", "icr.threads=0"]
+    for _ in range(2):  # composed, then read back: the checks stop it both times
+        with pytest.raises(UserError, match="icr.threads"):
+            icfg.compose(bad, config_dir=root)
+    (path,) = cache.glob("*.json")
+    path.unlink()
+    # a cut-short cache file is composed again and replaced
+    tree = icfg.compose(["experiment=x", "icr.figure_theta=10"], config_dir=root)
+    (path,) = cache.glob("*.json")
+    path.write_text(path.read_text()[:40])
+    assert icfg.compose(["experiment=x", "icr.figure_theta=10"], config_dir=root) == tree
+    assert json.loads(path.read_text()) == tree
+
+
+def test_config_cache_off(tmp_path, monkeypatch):
+    monkeypatch.setenv(icfg.ENV_CONFIG_CACHE, "0")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert icfg.compose(["experiment=quick"])["name"] == "quick"
+    assert not any(tmp_path.rglob("*.json"))
+
+
 def test_stage_section(paper):
     assert icfg.stage(paper, "icr") is not paper["icr"] and icfg.stage(paper, "icr") == paper["icr"]
     with pytest.raises(UserError, match="no section 'nope'"):

@@ -6,14 +6,22 @@ types, validated. The Snakefile composes it once; each stage CLI composes the sa
 ``icrcage <stage> key=value ...`` runs a stage alone on the same configuration.
 
 Hydra and OmegaConf are imported when a tree is composed, so importing this module stays cheap.
+A composed tree is kept in a small cache keyed by the override list, every file of the config
+folder and the Hydra/OmegaConf versions: a workflow composes the same tree in its main process,
+in each cluster job that re-reads the Snakefile and in each stage CLI, and Hydra takes most of a
+second each time. ``ICRCAGE_CONFIG_CACHE`` names the cache folder (default
+``$XDG_CACHE_HOME/icrcage/config``, else ``~/.cache/icrcage/config``); ``0`` turns it off.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import os
 import re
 import shlex
+import tempfile
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -27,6 +35,8 @@ STAGES = ("mesh", "icr", "report", "tracking")
 BACKENDS = ("reference", "cpu", "cuda", "auto")
 #: Environment variable naming the config folder (the Snakefile sets it for its jobs).
 ENV_CONFIG_DIR = "ICRCAGE_CONFIG_DIR"
+#: Environment variable naming the folder of composed trees; "0" turns the cache off.
+ENV_CONFIG_CACHE = "ICRCAGE_CONFIG_CACHE"
 
 _VARIANT = re.compile(r"^(?P<backend>[A-Za-z0-9_]+)-t(?P<threads>-?[0-9]+)$")
 
@@ -62,26 +72,89 @@ def compose(overrides: Iterable[str] = (), config_dir: str | os.PathLike | None 
     Raises :class:`UserError` (one line) for an unknown experiment or option, an unknown key, a bad
     override, and impossible values (see :func:`validate`).
     """
+    overrides = [str(o) for o in overrides]
+    root = Path(config_dir).resolve() if config_dir is not None else globals()["config_dir"]()
+    if not (root / "config.yaml").is_file():
+        raise UserError(f"{root}: no config.yaml (set {ENV_CONFIG_DIR} to the config folder)")
+    cached = _cache_path(root, overrides)
+    data = _read_cached(cached)
+    if data is None:
+        data = _hydra_compose(root, overrides)
+        _write_cached(cached, data)
+    # validated every time: the checks may be newer than the cached tree
+    validate(data)
+    return data
+
+
+def _hydra_compose(root: Path, overrides: list[str]) -> dict:
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
     from hydra.errors import HydraException, MissingConfigException
     from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
 
-    overrides = [str(o) for o in overrides]
-    root = Path(config_dir).resolve() if config_dir is not None else globals()["config_dir"]()
-    if not (root / "config.yaml").is_file():
-        raise UserError(f"{root}: no config.yaml (set {ENV_CONFIG_DIR} to the config folder)")
     try:
         with initialize_config_dir(config_dir=str(root), version_base=None, job_name="icrcage"):
             cfg = hydra_compose(config_name="config", overrides=overrides)
-        data = OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
+        return OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
     except MissingConfigException as exc:
         raise UserError(_missing_option_message(root, exc)) from None
     except (HydraException, OmegaConfBaseException) as exc:
         raise UserError(f"config: {_one_line(exc)}") from None
-    validate(data)
-    return data
+
+
+def _cache_path(root: Path, overrides: list[str]) -> Path | None:
+    """Where the tree composed from ``root`` and ``overrides`` is kept; None: no cache."""
+    folder = os.environ.get(ENV_CONFIG_CACHE, "")
+    if folder == "0":
+        return None
+    if not folder:
+        base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+        folder = Path(base) / "icrcage" / "config"
+    from importlib.metadata import version
+
+    key = hashlib.sha256()
+    key.update(json.dumps([version("hydra-core"), version("omegaconf"), overrides]).encode())
+    # every file Hydra could read, by name and content: an edited default or experiment is a
+    # new key, never a stale tree
+    for path in sorted(p for p in root.rglob("*") if p.is_file()):
+        key.update(path.relative_to(root).as_posix().encode() + b"\0")
+        key.update(path.read_bytes() + b"\0")
+    return Path(folder) / f"{key.hexdigest()}.json"
+
+
+def _read_cached(path: Path | None) -> dict | None:
+    if path is None:
+        return None
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):  # absent, unreadable or cut short: compose again
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def _write_cached(path: Path | None, data: dict) -> None:
+    """Keep ``data`` at ``path`` (written whole, then renamed: parallel jobs never read half a
+    file); a cache that cannot be written (read-only home) is skipped."""
+    if path is None:
+        return
+    try:
+        text = json.dumps(data)
+    except (TypeError, ValueError):
+        return
+    if json.loads(text) != data:  # e.g. an integer key would come back as a string
+        return
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile("w", dir=path.parent, suffix=".tmp",
+                                         delete=False) as fh:
+            fh.write(text)
+        os.replace(fh.name, path)
+    except OSError:
+        try:
+            os.unlink(fh.name)
+        except (OSError, NameError):
+            pass
 
 
 def merge_defaults(defaults: Mapping[str, Any], section: Mapping[str, Any] | None) -> dict:
