@@ -132,11 +132,6 @@ def test_profile_resources_dry_run(tmp_path):
                         "learn_figures": {"15"}}
     for r in resources["icr"]:
         assert "mem_mb=<TBD>" in r and "gpu=0" in r, r
-    # the ICR variants queue behind the DAG's longest chain (a lower Slurm priority)
-    for rule, values in resources.items():
-        nice = {re.search(r"slurm_extra=(\S+)", r)[1] if "slurm_extra" in r else None
-                for r in values}
-        assert nice == ({"--nice=1000"} if rule == "icr" else {None}), (rule, nice)
     # a cuda variant asks for one GPU, of the model named by $ICRCAGE_GPU_MODEL
     res = snakemake("-n", "--profile", "profiles/slurm", "--config",
                     f"{QUICK} icr.timing.backends=[cpu-t1,cuda-t1]", cwd=work,

@@ -34,12 +34,6 @@ set-resources:
     mem_mb: 4000
   icr:                         # mem_mb comes from the mesh size (icr_mem_mb); the paper's largest
     runtime: 120               #   objects take minutes per variant on one core
-    # The many independent ICR variants queue behind the longest chain of the DAG (cage ->
-    # features -> learning -> best-grasp figures), as Snakemake's own scheduler orders them in
-    # a local run: a job's priority drops by one per submission, so the nice must exceed the
-    # number of jobs submitted ahead of that chain. It lowers these jobs against other users'
-    # too: drop it where the site asks for that.
-    slurm_extra: "'--nice=1000'"
   figures:                     # one object's two PNGs
     runtime: 10
   features:                    # the 2D feature stage, one job
