@@ -13,7 +13,7 @@ CORES ?= all
 SNAKEMAKE_ARGS ?=
 PYTEST_ARGS ?=
 
-.PHONY: help venv run quick test lint bench lock check-lock gpu slurm-test
+.PHONY: help venv run quick test lint bench lock check-lock gpu slurm-test slurm-bench
 
 help:
 	@echo "make run     set up .venv if needed, then run the whole pipeline (snakemake --cores $(CORES))"
@@ -22,6 +22,7 @@ help:
 	@echo "make lint    snakemake --lint"
 	@echo "make slurm-test  tests/test_slurm.py on a local single-node Slurm (root; scripts/slurm-local.sh)"
 	@echo "make bench   benchmarks/icr_backends.py"
+	@echo "make slurm-bench  benchmarks/slurm.py --up: quick experiment, local vs a local Slurm (root)"
 	@echo "make venv    only set up .venv from environment.lock"
 	@echo "make lock    regenerate environment.lock from pyproject.toml (uv)"
 	@echo "make gpu     add the GPU extra (environment.gpu.lock: pycuda, built against CUDA) to .venv"
@@ -47,6 +48,10 @@ slurm-test: venv
 
 bench: venv
 	$(PY) benchmarks/icr_backends.py
+
+# the quick experiment with the local executor and through a Slurm started here, side by side
+slurm-bench: venv
+	$(PY) benchmarks/slurm.py --up
 
 lock:
 	@bash scripts/lock.sh

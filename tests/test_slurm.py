@@ -271,7 +271,8 @@ def test_slurm_tables_equal_local(slurm_run, request):
         assert [{c: r[c] for c in columns} for r in got] == \
             [{c: r[c] for c in columns} for r in want], name
     # shown, not asserted: the overhead target is measured by benchmarks/slurm.py (median of
-    # several runs side by side on a quiet machine), never in a test
+    # several pairs, alternating, on a quiet machine), never in a test. Here the Slurm run goes
+    # first, so in a fresh clone it also pays numba's first compilations.
     print(f"\nquick experiment: local {local_res.elapsed_s:.0f} s, "
           f"through Slurm {slurm_res.elapsed_s:.0f} s")
 

@@ -8,9 +8,10 @@ types, validated. The Snakefile composes it once; each stage CLI composes the sa
 Hydra and OmegaConf are imported when a tree is composed, so importing this module stays cheap.
 A composed tree is kept in a small cache keyed by the override list, every file of the config
 folder and the Hydra/OmegaConf versions: a workflow composes the same tree in its main process,
-in each cluster job that re-reads the Snakefile and in each stage CLI, and Hydra takes most of a
-second each time. ``ICRCAGE_CONFIG_CACHE`` names the cache folder (default
-``$XDG_CACHE_HOME/icrcage/config``, else ``~/.cache/icrcage/config``); ``0`` turns it off.
+in each cluster job that re-reads the Snakefile (twice: the job script and its ``srun`` step)
+and in each stage CLI, and Hydra takes about half a second each time. ``ICRCAGE_CONFIG_CACHE``
+names the cache folder (default ``$XDG_CACHE_HOME/icrcage/config``, else
+``~/.cache/icrcage/config``); ``0`` turns it off.
 """
 
 from __future__ import annotations
