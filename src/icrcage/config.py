@@ -109,18 +109,21 @@ def _cache_path(root: Path, overrides: list[str]) -> Path | None:
     folder = os.environ.get(ENV_CONFIG_CACHE, "")
     if folder == "0":
         return None
-    if not folder:
-        base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-        folder = Path(base) / "icrcage" / "config"
     from importlib.metadata import version
 
-    key = hashlib.sha256()
-    key.update(json.dumps([version("hydra-core"), version("omegaconf"), overrides]).encode())
-    # every file Hydra could read, by name and content: an edited default or experiment is a
-    # new key, never a stale tree
-    for path in sorted(p for p in root.rglob("*") if p.is_file()):
-        key.update(path.relative_to(root).as_posix().encode() + b"\0")
-        key.update(path.read_bytes() + b"\0")
+    try:
+        if not folder:
+            base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+            folder = Path(base) / "icrcage" / "config"
+        key = hashlib.sha256()
+        key.update(json.dumps([version("hydra-core"), version("omegaconf"), overrides]).encode())
+        # every file Hydra could read, by name and content: an edited default or experiment is
+        # a new key, never a stale tree
+        for path in sorted(p for p in root.rglob("*") if p.is_file()):
+            key.update(path.relative_to(root).as_posix().encode() + b"\0")
+            key.update(path.read_bytes() + b"\0")
+    except (OSError, RuntimeError):  # an unreadable file, no home folder: compose uncached
+        return None
     return Path(folder) / f"{key.hexdigest()}.json"
 
 
