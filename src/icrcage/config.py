@@ -16,6 +16,7 @@ names the cache folder (default ``$XDG_CACHE_HOME/icrcage/config``, else
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -150,15 +151,16 @@ def _write_cached(path: Path | None, data: dict) -> None:
         return
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile("w", dir=path.parent, suffix=".tmp",
-                                         delete=False) as fh:
-            fh.write(text)
-        os.replace(fh.name, path)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
     except OSError:
-        try:
-            os.unlink(fh.name)
-        except (OSError, NameError):
-            pass
+        return
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except OSError:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
 
 
 def merge_defaults(defaults: Mapping[str, Any], section: Mapping[str, Any] | None) -> dict:
