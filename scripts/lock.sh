@@ -44,6 +44,12 @@ log "using $("$uv" --version) at $uv"
 
 tmp=$(mktemp "$root/.environment.lock.XXXXXX")
 trap 'rm -f "$tmp"' EXIT
+# uv keeps the pins of an existing output file where they still satisfy pyproject.toml: start from
+# the current lock, so that adding a dependency adds its packages and moves no other pin
+# (`uv pip compile --upgrade`, or deleting environment.lock first, re-resolves everything).
+if [[ -f "$root/environment.lock" ]]; then
+  cp "$root/environment.lock" "$tmp"
+fi
 
 log "resolving pyproject.toml (+ extra 'test') for CPython 3.11, x86_64-manylinux_2_35"
 "$uv" pip compile pyproject.toml \
