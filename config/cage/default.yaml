@@ -7,7 +7,7 @@
 enabled: true
 objects: null                 # null: the feature table's known objects (features.known)
 grasps: null                  # null: every grasp i < j (4,950 with 100 contacts); N: a seeded sample
-seed: 0                       # OMPL's generators (once per job), the goal sampler, physics, samples
+seed: 0                       # per grasp with (object, i, j): OMPL, the goal sampler, physics; samples
 fingers:
   radius: 0.0                 # finger discs; 0: points
   clearance: 0.5              # fingers backed off along the contact normals (object units, > 0)

@@ -18,10 +18,13 @@ so that a run does not depend on the machine's speed). Every query is a fresh pl
   motions, the goal vertices are the milestones out of cage plus goal samples joined the same
   way, and the path is the shortest one in the roadmap (scipy's Dijkstra).
 
-Determinism: OMPL's random generators are seeded once per process (:func:`seed_ompl`, before any
-is created); every generator after that takes its seed from that sequence. A process that runs the
-same queries in the same order therefore gives the same paths; the stage runs each object in a
-job of its own.
+Determinism, per grasp: every OMPL generator takes its seed from OMPL's process-wide seed
+generator when it is created. :func:`seed_ompl` restarts that generator (``ompl.util.RNG.setSeed``:
+OMPL 2.0.1 re-seeds it on every call, logging an error that sampling already started, which
+:func:`seed_ompl` silences), and :func:`escape_queries` calls it with the grasp's own seed before
+it creates the grasp's space, planners and samplers. So a grasp's queries depend on its seed
+(``cage.seed``, object, i, j) only, not on what the process ran before; the goal sampler's numpy
+generator is seeded from the same words and the query's index.
 """
 
 from __future__ import annotations
@@ -42,26 +45,39 @@ from .settings import PLANNERS
 log = logging.getLogger("icrcage.cage")
 
 
-_SEEDED: dict[str, int | None] = {"seed": None}
+def seed_words(seed) -> list[int]:
+    """A seed as a list of integers >= 0: ``seed`` itself (int) or its items (a sequence).
+
+    Raises UserError for anything else (negative numbers, floats, booleans).
+    """
+    words = [seed] if not isinstance(seed, (list, tuple, np.ndarray)) else list(seed)
+    for w in words:
+        if isinstance(w, (bool, np.bool_)) or not isinstance(w, (int, np.integer)) or w < 0:
+            raise UserError(f"cage.seed={seed!r}: must be an integer >= 0")
+    return [int(w) for w in words]
 
 
-def seed_ompl(seed: int) -> None:
-    """Seed OMPL's random generators (once per process: OMPL ignores later seeds).
+def ompl_seed(seed) -> int:
+    """The seed OMPL takes for ``seed`` (int or sequence of ints >= 0): an integer in
+    1 .. 2**31 - 1 (OMPL rejects 0), hashed by numpy's SeedSequence."""
+    word = int(np.random.SeedSequence(seed_words(seed)).generate_state(1, np.uint32)[0])
+    return word % (2**31 - 1) + 1
 
-    Raises UserError for a seed OMPL cannot take (it needs an integer >= 1).
+
+def seed_ompl(seed) -> None:
+    """Restart OMPL's seed generator from ``seed`` (int or sequence of ints >= 0): every OMPL
+    generator created after this call, until the next one, takes its seed from that sequence.
+
+    Raises UserError for a seed that is not an integer >= 0 (or a sequence of them).
     """
     import ompl.util as ou
 
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise UserError(f"cage.seed={seed!r}: must be an integer >= 0")
-    ompl_seed = int(seed) % (2**31 - 1) + 1  # OMPL rejects 0
-    if _SEEDED["seed"] is None:
-        ou.setLogLevel(ou.LOG_ERROR)
-        ou.RNG.setSeed(ompl_seed)
-        _SEEDED["seed"] = ompl_seed
-    elif _SEEDED["seed"] != ompl_seed:
-        log.warning("cage: OMPL was seeded with %d in this process already; seed %d is ignored",
-                    _SEEDED["seed"], ompl_seed)
+    value = ompl_seed(seed)
+    # OMPL logs an error on every seed after the first ("changing seed now will not lead to
+    # deterministic sampling": true of generators made before); ours are all made after it
+    ou.setLogLevel(ou.LOG_NONE)
+    ou.RNG.setSeed(value)
+    ou.setLogLevel(ou.LOG_ERROR)  # OMPL's warnings about our callbacks' planners are noise
 
 
 @dataclass
@@ -302,7 +318,7 @@ def _se2_distance_pairs(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def escape_queries(f: Formation, planner: str = "RRTConnect", queries: int = 4,
-                   budget: int = 300, seed: int = 0, goal_bias: float | None = None,
+                   budget: int = 300, seed=0, goal_bias: float | None = None,
                    prange: float | None = None, prm_neighbours: int = 10,
                    prm_goal_samples: int = 4) -> list[Query]:
     """Run ``queries`` escape queries of ``planner`` from s0 for formation ``f``.
@@ -313,7 +329,9 @@ def escape_queries(f: Formation, planner: str = "RRTConnect", queries: int = 4,
     planner : one of :data:`PLANNERS`
     queries : int, K
     budget : int, planner iterations per query (the state budget)
-    seed : int, seed of the goal sampler's numpy generator (OMPL's own: :func:`seed_ompl`)
+    seed : int or sequence of int >= 0, the grasp's seed: OMPL's generators are restarted from
+      it (:func:`seed_ompl`) before anything of OMPL is made, and the goal sampler of query ``q``
+      is seeded by ``(*seed, q)``
     goal_bias : float, RRT's goal bias (None: OMPL's default 0.05)
     prange : float, the tree planners' range in units of the object's radius (None: OMPL's
       default, a fifth of the space's extent)
@@ -332,10 +350,12 @@ def escape_queries(f: Formation, planner: str = "RRTConnect", queries: int = 4,
         return [Query(False) for _ in range(queries)]
     if f.out_of_cage(0.0, 0.0, 0.0):
         return [Query(True, np.zeros((1, 3))) for _ in range(queries)]
+    words = seed_words(seed)
+    seed_ompl(words)
     setup = _Setup(f)
     out = []
     for q in range(queries):
-        rng = np.random.default_rng([seed, q])
+        rng = np.random.default_rng([*words, q])
         if planner == "PRM":
             out.append(_solve_prm(setup, budget, rng, prm_neighbours, prm_goal_samples))
         else:

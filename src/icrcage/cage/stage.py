@@ -27,7 +27,7 @@ from icrcage.errors import UserError
 from . import score as scoring
 from .model import CageObject, Formation, grasp_fingers, turning
 from .physics import PhysicsSettings, convex_pieces, simulate
-from .planning import escape_queries, seed_ompl
+from .planning import escape_queries
 from .settings import (  # noqa: F401 - re-exported
     DEFAULTS, check_fingers, check_section, merged, object_names, output_files)
 
@@ -57,11 +57,21 @@ def grasp_selection(n: int, grasps: int | None, seed: int, name: str) -> tuple[n
     return i.astype(np.int64), j.astype(np.int64)
 
 
+def grasp_seed(seed: int, name: str, i: int, j: int) -> list[int]:
+    """The seed of grasp (i, j) of object ``name``: ``[seed, crc32(name), i, j]``. Its planning
+    queries and physics trials take their random numbers from it alone (:func:`evaluate_formation`),
+    so a grasp scores the same in any job, sampled or full, wherever it stands in it."""
+    return [int(seed), zlib.crc32(name.encode()), int(i), int(j)]
+
+
 def evaluate_formation(f: Formation, section: dict, pieces, seed) -> dict:
-    """Both estimators on one formation: the raw statistics (and the found paths)."""
+    """Both estimators on one formation: the raw statistics (and the found paths).
+
+    ``seed`` (int or sequence of int >= 0) seeds both: OMPL and the goal sampler
+    (:func:`~.planning.escape_queries`) and the physics trials (:func:`~.physics.simulate`)."""
     p = section["planning"]
     queries = escape_queries(
-        f, p["planner"], p["queries"], p["budget"], seed=int(zlib.crc32(repr(seed).encode())),
+        f, p["planner"], p["queries"], p["budget"], seed=seed,
         goal_bias=p["goal_bias"], prange=p["range"], prm_neighbours=p["prm_neighbours"],
         prm_goal_samples=p["prm_goal_samples"])
     found = np.array([q.found for q in queries])
@@ -114,7 +124,6 @@ def compute_object(section: dict, name: str, contacts: dict | None = None,
     s = check_section(section)
     contacts = {"n": 100, "offset": 0.5, **(contacts or {})}
     t0 = time.perf_counter()
-    seed_ompl(s["seed"])
     obj2d = load_known([name])[0]
     c = contact_points(obj2d.vertices, contacts["n"], contacts["offset"], name=name)
     obj = CageObject.from_vertices(name, obj2d.vertices, s["resolution_fraction"])
@@ -137,7 +146,7 @@ def compute_object(section: dict, name: str, contacts: dict | None = None,
         fing = grasp_fingers(c.points, c.normals, int(i[g]), int(j[g]), clearance, radius)
         fingers[g] = fing.ravel()
         f = Formation.from_fingers(obj, fing, radius)
-        r = evaluate_formation(f, s, pieces, [s["seed"], int(i[g]), int(j[g])])
+        r = evaluate_formation(f, s, pieces, grasp_seed(s["seed"], name, i[g], j[g]))
         valid[g] = r["start_valid"]
         found[g], lengths[g], turns[g], states[g], iters[g] = (
             r["found"], r["lengths"], r["turns"], r["states"], r["iterations"])
@@ -200,7 +209,7 @@ def run_object(section: dict | None, name: str, contacts: dict | None = None,
                tracking: dict | None = None, params: dict | None = None) -> dict:
     """Compute one object's table and figures and write them (module docs); returns a summary."""
     from icrcage.grasp2d.stage import parquet_bytes
-    from icrcage.mesh.io import atomic_write
+    from icrcage.outputs import atomic_write, output_set
     from icrcage.tracking import stage_run
 
     s = check_section(section)
@@ -214,14 +223,15 @@ def run_object(section: dict | None, name: str, contacts: dict | None = None,
                    tracking=tracking, run_name=f"cage-{name}") as run:
         table, info = compute_object(s, name, contacts, keep_paths=s["figures"]["enabled"])
         out = Path(s["out_dir"]) / f"{name}.parquet"
-        atomic_write(out, parquet_bytes(table))
-        figures = []
-        if s["figures"]["enabled"]:
-            from .figures import draw_object
+        with output_set():  # the table and its figures, or none; the table last
+            figures = []
+            if s["figures"]["enabled"]:
+                from .figures import draw_object
 
-            t = time.perf_counter()
-            figures = draw_object(table, info, s)
-            info["timing_s"]["figures"] = time.perf_counter() - t
+                t = time.perf_counter()
+                figures = draw_object(table, info, s)
+                info["timing_s"]["figures"] = time.perf_counter() - t
+            atomic_write(out, parquet_bytes(table))
         n = len(table)
         metrics = {
             "grasps": n,
@@ -263,7 +273,6 @@ def score_fingers(section: dict | None, name: str, vertices: np.ndarray, fingers
     :func:`evaluate_formation`
     """
     s = check_section(section)
-    seed_ompl(s["seed"])
     obj = CageObject.from_vertices(name, vertices, s["resolution_fraction"])
     pieces = convex_pieces(obj.vertices, s["physics"]["decomposition_tolerance"] * obj.radius)
     f = Formation.from_fingers(obj, fingers, float(s["fingers"]["radius"]))
