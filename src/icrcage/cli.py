@@ -7,6 +7,7 @@ into one line ``error: <message>`` on stderr with exit status 2.
 
 from __future__ import annotations
 
+import errno
 import importlib
 import logging
 import sys
@@ -194,6 +195,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         code = module.main([*prefix, *rest])
     except UserError as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        # a full disk or a read-only folder met outside icrcage.outputs (a library's own file)
+        if exc.errno not in (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES):
+            raise
+        from icrcage.outputs import write_error
+
+        print(f"error: {write_error(exc.filename or 'output', exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)

@@ -432,7 +432,7 @@ def run_stage(section: dict | None = None, tracking: dict | None = None,
     params : dict
       What to log as the run's parameters (default: the merged section).
     """
-    from icrcage.mesh.io import atomic_write
+    from icrcage.outputs import atomic_write, output_set
     from icrcage.tracking import stage_run
 
     section = merged(section)
@@ -441,20 +441,21 @@ def run_stage(section: dict | None = None, tracking: dict | None = None,
     with stage_run("features", params=params or section, tracking=tracking) as run:
         table, info = build_table(section)
         out = Path(section["out_dir"])
-        atomic_write(out / "features.parquet", parquet_bytes(table))
-        atomic_write(out / "datasets.csv", _csv_text(datasets_rows(info)))
-        atomic_write(out / "datasets.md", datasets_markdown(info))
-        objects_dir = Path(section["objects_dir"])
-        for obj in info["objects"]:
-            text = json.dumps(object_json(obj, info["contacts"][obj.name]), indent=1)
-            atomic_write(objects_dir / f"{obj.name}.json", text + "\n")
-        figures = []
-        if section["figures"].get("enabled", True):
-            from .figures import draw_all
+        with output_set():  # the table, the object files and the figures, or none
+            atomic_write(out / "datasets.csv", _csv_text(datasets_rows(info)))
+            atomic_write(out / "datasets.md", datasets_markdown(info))
+            objects_dir = Path(section["objects_dir"])
+            for obj in info["objects"]:
+                text = json.dumps(object_json(obj, info["contacts"][obj.name]), indent=1)
+                atomic_write(objects_dir / f"{obj.name}.json", text + "\n")
+            figures = []
+            if section["figures"].get("enabled", True):
+                from .figures import draw_all
 
-            t = time.perf_counter()
-            figures = draw_all(table, info, section)
-            info["timing_s"]["figures"] = time.perf_counter() - t
+                t = time.perf_counter()
+                figures = draw_all(table, info, section)
+                info["timing_s"]["figures"] = time.perf_counter() - t
+            atomic_write(out / "features.parquet", parquet_bytes(table))  # the marker, last
         metrics = {
             "objects_known": sum(o.kind == "known" for o in info["objects"]),
             "objects_unknown": sum(o.kind == "unknown" for o in info["objects"]),

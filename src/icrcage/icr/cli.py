@@ -46,6 +46,7 @@ def run(mesh: str, theta: float, backend: str = "cpu", threads: int | None = Non
         triplets: bool = False) -> dict:
     """Run ICR on one mesh file ``repeats`` times and write its outputs; returns the summary."""
     from ..mesh.io import load_mesh
+    from ..outputs import check_folder
     from .elements import from_mesh
     from ..config import theta_label
     from .engine import run_icr, warm_up
@@ -62,6 +63,8 @@ def run(mesh: str, theta: float, backend: str = "cpu", threads: int | None = Non
         cos2_of(theta)
     except ValueError as exc:
         raise UserError(str(exc)) from None
+    if out is not None:
+        check_folder(out)  # before the work, not after it
     vertices, faces = load_mesh(mesh)
     try:
         elements = from_mesh(vertices, faces)

@@ -46,15 +46,12 @@ def write_icr_outputs(result: ICRResult, elements: Elements, vertices: np.ndarra
     -------
     summary : dict
     """
-    from ..mesh.io import atomic_write, ply_bytes
+    from ..mesh.io import ply_bytes
+    from ..outputs import atomic_write, output_set
 
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     summary = result.summary(elements)
     summary.update(extra or {})
-    buffer = io.BytesIO()
-    np.savez_compressed(buffer, element_q=result.element_q)
-    atomic_write(out / "element_q.npz", buffer.getvalue())
     b = result.best
     if b is not None:
         masks = icr_regions(elements, result.theta_deg, b["h"], b["i"], b["j"])
@@ -63,16 +60,22 @@ def write_icr_outputs(result: ICRResult, elements: Elements, vertices: np.ndarra
         masks = {name: np.zeros(elements.n, bool) for name in ("region_1", "region_2",
                                                                 "stable_1", "stable_2")}
         comment = f"no ICR at theta={result.theta_deg}"
-    buffer = io.BytesIO()
-    np.savez_compressed(buffer, **masks, **({k: b[k] for k in ("h", "i", "j")} if b else {}))
-    atomic_write(out / "regions.npz", buffer.getvalue())
-    if result.triplets is not None:
+    # One set: a failed write leaves the old files as they were; the summary, staged last, is
+    # the set's marker (its presence means the whole output is there).
+    with output_set():
         buffer = io.BytesIO()
-        np.savez_compressed(buffer, **{k: v.astype(np.int32) for k, v in result.triplets.items()})
-        atomic_write(out / "triplets.npz", buffer.getvalue())
-    atomic_write(out / "best_icr.ply",
-                 ply_bytes(vertices, faces, comment, face_colors=face_colours(masks, elements.n)))
-    # The summary goes last: its presence means the whole output is there.
-    atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+        np.savez_compressed(buffer, element_q=result.element_q)
+        atomic_write(out / "element_q.npz", buffer.getvalue())
+        buffer = io.BytesIO()
+        np.savez_compressed(buffer, **masks, **({k: b[k] for k in ("h", "i", "j")} if b else {}))
+        atomic_write(out / "regions.npz", buffer.getvalue())
+        if result.triplets is not None:
+            buffer = io.BytesIO()
+            np.savez_compressed(buffer, **{k: v.astype(np.int32)
+                                           for k, v in result.triplets.items()})
+            atomic_write(out / "triplets.npz", buffer.getvalue())
+        atomic_write(out / "best_icr.ply", ply_bytes(vertices, faces, comment,
+                                                     face_colors=face_colours(masks, elements.n)))
+        atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     return summary
 

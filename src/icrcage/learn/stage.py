@@ -236,7 +236,7 @@ def run_cv(section: dict, features: dict, table_path, dataset: str, structure_na
     """k-fold CV of one structure on one dataset (without ``drop``); writes :data:`CV_FILES`."""
     import pandas as pd
 
-    from icrcage.mesh.io import atomic_write
+    from icrcage.outputs import atomic_write, output_set
     from icrcage.tracking import child_run, stage_run
 
     from .cv import cross_validate
@@ -261,10 +261,11 @@ def run_cv(section: dict, features: dict, table_path, dataset: str, structure_na
             result = {"dataset": dataset, "structure": structure_name, "drop": drop,
                       "skipped": f"{drop} is not among the features of {dataset}",
                       "features": cols, "left_out": left_out}
-            atomic_write(out / "cv.json", json.dumps(result, indent=1))
-            atomic_write(out / "oof.parquet", _parquet(pd.DataFrame(
-                {"object": [], "i": [], "j": [], "label": [], "fold": [], "prediction": []})))
-            atomic_write(out / "models.pt", _models_bytes([], cols))
+            with output_set():  # cv.json last: the set's marker
+                atomic_write(out / "oof.parquet", _parquet(pd.DataFrame(
+                    {"object": [], "i": [], "j": [], "label": [], "fold": [], "prediction": []})))
+                atomic_write(out / "models.pt", _models_bytes([], cols))
+                atomic_write(out / "cv.json", json.dumps(result, indent=1))
             log.info("learn: %s: skipped (%s)", name, result["skipped"])
             for f in CV_FILES:
                 run.log_artifact(out / f)
@@ -299,9 +300,10 @@ def run_cv(section: dict, features: dict, table_path, dataset: str, structure_na
                   "label_range": [float(y.min()), float(y.max())],
                   "summary": res["summary"], "per_fold": res["folds"],
                   "loss_curves": res["loss_curves"]}
-        atomic_write(out / "cv.json", json.dumps(result, indent=1, allow_nan=True))
-        atomic_write(out / "oof.parquet", _parquet(oof))
-        atomic_write(out / "models.pt", _models_bytes(res["models"], cols))
+        with output_set():  # cv.json last: the set's marker
+            atomic_write(out / "oof.parquet", _parquet(oof))
+            atomic_write(out / "models.pt", _models_bytes(res["models"], cols))
+            atomic_write(out / "cv.json", json.dumps(result, indent=1, allow_nan=True))
         run.log_metrics(res["summary"])
         for f in CV_FILES:
             run.log_artifact(out / f)
@@ -327,7 +329,7 @@ def run_predict(section: dict, features: dict, table_path, dataset: str, out=Non
     """
     import pandas as pd
 
-    from icrcage.mesh.io import atomic_write
+    from icrcage.outputs import atomic_write, output_set
     from icrcage.tracking import stage_run
 
     from .train import GraspQualityRegressor
@@ -370,8 +372,9 @@ def run_predict(section: dict, features: dict, table_path, dataset: str, out=Non
         frame = pd.DataFrame({"object": table["object"].to_numpy(), "i": table["i"].to_numpy(),
                               "j": table["j"].to_numpy(), "prediction": prediction,
                               "missing": missing.astype(str)})
-        atomic_write(out, _parquet(frame))
-        atomic_write(model_out, _models_bytes_raw(models))
+        with output_set():
+            atomic_write(model_out, _models_bytes_raw(models))
+            atomic_write(out, _parquet(frame))
         run.log_history("train_rmse", model.loss_curve_)
         rated = int(np.isfinite(prediction).sum())
         run.log_metrics({"train_rmse": model.loss_curve_[-1] if model.loss_curve_ else float("nan"),
@@ -421,12 +424,13 @@ def markdown(frame, title: str, notes: list[str] = ()) -> str:
 
 
 def write_table(frame, out_dir, name: str, title: str, notes: list[str] = ()) -> list[Path]:
-    from icrcage.mesh.io import atomic_write
+    from icrcage.outputs import atomic_write, output_set
 
     out_dir = Path(out_dir)
     paths = [out_dir / f"{name}.csv", out_dir / f"{name}.md"]
-    atomic_write(paths[0], frame.to_csv(index=False, lineterminator="\n"))
-    atomic_write(paths[1], markdown(frame, title, notes))
+    with output_set():
+        atomic_write(paths[0], frame.to_csv(index=False, lineterminator="\n"))
+        atomic_write(paths[1], markdown(frame, title, notes))
     log.info("learn: wrote %s and %s (%d rows)", paths[0], paths[1], len(frame))
     return paths
 
@@ -613,6 +617,7 @@ def class_histogram(section: dict, features: dict, table, path, predictions_dir,
 def run_tables(section: dict, features: dict, table_path, cage_enabled: bool = False,
                tracking: dict | None = None) -> list[Path]:
     """Tables 6, 7, 11, the comparisons and Figures 17-18, from the CV results."""
+    from icrcage.outputs import output_set
     from icrcage.tracking import stage_run
 
     s = merged(section)
@@ -621,29 +626,30 @@ def run_tables(section: dict, features: dict, table_path, cage_enabled: bool = F
     with stage_run("learn", params=s, tracking=tracking, run_name="learn tables",
                    tags={"icrcage.learn.step": "tables"}) as run:
         table = read_table(table_path)
-        t6, results6 = table6(s)
-        written = write_table(t6, out, "table6", f"Table 6: network structures, {s['folds']}-fold CV on D_S", [*METRIC_NOTE, "published_*: thesis Table 6 "
-                              "(OpenNN loss, correlation)."])
-        t7, results7 = table7(s, features)
-        written += write_table(t7, out, "table7", f"Table 7: {s['best']} on every label dataset, "
-                               f"{s['folds']}-fold CV", [*METRIC_NOTE, "Combinations (D_ab ...): the "
-                               "union of the files' grasps, labels averaged where they overlap.",
-                               "published_*: thesis Table 7 and section 4.5.1 where the name matches."])
-        if s["ablation"]["enabled"]:
-            t11 = table11(s, features, cage_enabled, results7)
-            written += write_table(t11, out, "table11", "Table 11: feature contribution, % change of "
-                                   f"the CV loss of {s['best']} without one feature",
-                                   ["change_pct = 100 (rmse_without - rmse_full) / rmse_full (mean test "
-                                    "RMSE over the same folds; the same % as for OpenNN's scaled loss). "
-                                    "Positive: the network is worse without the feature.",
-                                    "published_change_pct: thesis Table 11."])
-        written += comparisons(s, features, table, out)
-        if s["figures"]["enabled"]:
-            fig_dir = Path(s["figures_dir"])
-            written.append(loss_figure(results6, fig_dir / "fig18_training_loss.png",
-                                       s["figures"]["dpi"]))
-            written.append(class_histogram(s, features, table, fig_dir / "fig17_class_histogram.png",
-                                           Path(s["out_dir"]) / "predictions", s["figures"]["dpi"]))
+        with output_set():  # every table and figure of the step, or none
+            t6, results6 = table6(s)
+            written = write_table(t6, out, "table6", f"Table 6: network structures, {s['folds']}-fold CV on D_S", [*METRIC_NOTE, "published_*: thesis Table 6 "
+                                  "(OpenNN loss, correlation)."])
+            t7, results7 = table7(s, features)
+            written += write_table(t7, out, "table7", f"Table 7: {s['best']} on every label dataset, "
+                                   f"{s['folds']}-fold CV", [*METRIC_NOTE, "Combinations (D_ab ...): the "
+                                   "union of the files' grasps, labels averaged where they overlap.",
+                                   "published_*: thesis Table 7 and section 4.5.1 where the name matches."])
+            if s["ablation"]["enabled"]:
+                t11 = table11(s, features, cage_enabled, results7)
+                written += write_table(t11, out, "table11", "Table 11: feature contribution, % change of "
+                                       f"the CV loss of {s['best']} without one feature",
+                                       ["change_pct = 100 (rmse_without - rmse_full) / rmse_full (mean test "
+                                        "RMSE over the same folds; the same % as for OpenNN's scaled loss). "
+                                        "Positive: the network is worse without the feature.",
+                                        "published_change_pct: thesis Table 11."])
+            written += comparisons(s, features, table, out)
+            if s["figures"]["enabled"]:
+                fig_dir = Path(s["figures_dir"])
+                written.append(loss_figure(results6, fig_dir / "fig18_training_loss.png",
+                                           s["figures"]["dpi"]))
+                written.append(class_histogram(s, features, table, fig_dir / "fig17_class_histogram.png",
+                                               Path(s["out_dir"]) / "predictions", s["figures"]["dpi"]))
         best = t6.loc[t6["correlation_mean"].idxmax()]
         run.log_metrics({"table6.best_correlation": float(best["correlation_mean"]),
                          **{f"table7.{r.dataset}.correlation": r.correlation_mean for r in t7.itertuples()}})
@@ -686,6 +692,7 @@ def run_figures(section: dict, features: dict, objects: list[str], objects_dir,
     """Figures 19-40: per object, the k best grasps by the network of each dataset."""
     import pandas as pd
 
+    from icrcage.outputs import output_set
     from icrcage.tracking import stage_run
 
     from .best_grasps import best_grasps_figure
@@ -703,23 +710,25 @@ def run_figures(section: dict, features: dict, objects: list[str], objects_dir,
                                     "datasets": list(preds)},
                    tracking=tracking, run_name="learn best grasps",
                    tags={"icrcage.learn.step": "figures"}) as run:
-        for name in objects:
-            path = Path(objects_dir) / f"{name}.json"
-            if not path.is_file():
-                raise UserError(f"{path}: missing (run `icrcage features` first)")
-            obj = json.loads(path.read_text())
-            out = Path(s["figures_dir"]) / f"fig_best_grasps_{name}.png"
-            # With learn.predict.fallback=false a dataset's network cannot rate an object that
-            # lacks one of its features (f_pc of a silhouette): no panel for it.
-            usable = {d: p for d, p in preds.items() if _rated(p, name)}
-            for d in sorted(set(preds) - set(usable)):
-                log.warning("learn: %s: no prediction of %s's network (a feature it uses is "
-                            "missing for this object); no panel", name, d)
-            if usable:
-                written.append(best_grasps_figure(obj, usable, out, k=s["best_grasps"]["k"],
-                                                  dpi=s["figures"]["dpi"]))
-            else:
-                written.append(_unrated_figure(obj, sorted(preds), out, s["figures"]["dpi"]))
+        with output_set():  # every object's figure, or none
+            for name in objects:
+                path = Path(objects_dir) / f"{name}.json"
+                if not path.is_file():
+                    raise UserError(f"{path}: missing (run `icrcage features` first)")
+                obj = json.loads(path.read_text())
+                out = Path(s["figures_dir"]) / f"fig_best_grasps_{name}.png"
+                # With learn.predict.fallback=false a dataset's network cannot rate an object that
+                # lacks one of its features (f_pc of a silhouette): no panel for it.
+                usable = {d: p for d, p in preds.items() if _rated(p, name)}
+                for d in sorted(set(preds) - set(usable)):
+                    log.warning("learn: %s: no prediction of %s's network (a feature it uses is "
+                                "missing for this object); no panel", name, d)
+                if usable:
+                    written.append(best_grasps_figure(obj, usable, out, k=s["best_grasps"]["k"],
+                                                      dpi=s["figures"]["dpi"]))
+                else:
+                    written.append(_unrated_figure(obj, sorted(preds), out, s["figures"]["dpi"]))
+        for out in written:
             run.log_artifact(out, "figures")
         log.info("learn: best-grasp figures of %d objects -> %s", len(objects), s["figures_dir"])
     return written

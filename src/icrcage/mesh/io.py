@@ -6,20 +6,20 @@ can be wrong into one ``UserError("<file>: <reason>")``.
 
 ``write_ply`` writes binary PLY with ``double`` coordinates: trimesh's exporter writes float32,
 which would move vertices by ~1e-8 relative, and ICR results change with that.
-``atomic_write`` gives the stage its "no partial outputs" rule: write next to the target, then
-``os.replace``.
+``atomic_write`` (from :mod:`icrcage.outputs`, re-exported here) gives the stage its "no partial
+outputs" rule: write next to the target, then ``os.replace``.
 """
 
 from __future__ import annotations
 
 import os
 import re
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from icrcage.errors import UserError
+from icrcage.outputs import atomic_write
 
 __all__ = ["MESH_SUFFIXES", "load_mesh", "check_mesh", "ply_bytes", "write_ply", "atomic_write"]
 
@@ -196,32 +196,6 @@ def ply_bytes(vertices: np.ndarray, faces: np.ndarray, comment: str | None = Non
     if face_colors is not None:
         face_rows["rgb"] = face_colors
     return ("\n".join(header) + "\n").encode("ascii") + vertices.tobytes() + face_rows.tobytes()
-
-
-def atomic_write(path: str | os.PathLike, data: bytes | str) -> None:
-    """Write ``data`` to ``path`` so readers see the old file or the whole new one, never part.
-
-    The data goes to a temporary file in the same folder, which then replaces ``path``.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if isinstance(data, str):
-        data = data.encode("utf-8")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        # mkstemp makes the file private (0600); give it the mode open() would have given
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
 
 
 def write_ply(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,

@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 from icrcage.errors import UserError
+from icrcage.outputs import output_set
 
 __all__ = ["prepare_object", "run_mesh_stage"]
 
@@ -164,12 +165,12 @@ def prepare_object(name: str, mesh_cfg: dict, out_dir: str | os.PathLike) -> dic
     }
 
     t = time.perf_counter()
-    out_dir.mkdir(parents=True, exist_ok=True)
     ply = io.ply_bytes(vertices, faces, comment=f"icrcage mesh {name}")
     text = json.dumps(result, indent=2) + "\n"
-    # the PLY last: a json without its mesh is harmless, and Snakemake wants both anyway
-    io.atomic_write(out_dir / f"{name}.json", text)
-    io.atomic_write(out_dir / f"{name}.ply", ply)
+    # one set, the PLY (what the ICR jobs read) its marker
+    with output_set():
+        io.atomic_write(out_dir / f"{name}.json", text)
+        io.atomic_write(out_dir / f"{name}.ply", ply)
     log.info("%s: wrote %s (%d vertices, %d triangles, watertight %s; %.2f s)", name,
              out_dir / f"{name}.ply", len(vertices), len(faces), stats["watertight"],
              time.perf_counter() - t_start)

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from icrcage.errors import UserError
+from icrcage.outputs import output_set
 from icrcage.plotting import pyplot, save_png
 from icrcage.report.published import report_cfg
 
@@ -392,7 +393,10 @@ def make_figures(name: str, mesh_path: Path, icr_dir: Path, out_dir: Path,
         head8 = (f"Figure 8: {name}, θ = {theta:g}°: best ICR at h = {best['h']}, "
                  f"regions of {best.get('n1', '?')} and {best.get('n2', '?')} triangles")
     out_dir = Path(out_dir)
-    p8 = render_fig8(vertices, faces, regions, contacts, out_dir / f"fig8_{name}.png", head8, cfg)
     head9 = f"Figure 9: {name}, θ = {theta:g}°: relative quality Q of the best ICR at each triangle"
-    p9 = render_fig9(vertices, faces, element_q, contacts, out_dir / f"fig9_{name}.png", head9, cfg)
+    with output_set():  # both figures, or neither
+        p8 = render_fig8(vertices, faces, regions, contacts, out_dir / f"fig8_{name}.png", head8,
+                         cfg)
+        p9 = render_fig9(vertices, faces, element_q, contacts, out_dir / f"fig9_{name}.png", head9,
+                         cfg)
     return p8, p9

@@ -17,15 +17,14 @@ from __future__ import annotations
 import json
 import logging
 import math
-import os
 import re
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
 from icrcage.errors import UserError
+from icrcage.outputs import atomic_write, output_set
 from icrcage.report.published import load_published, report_cfg
 
 log = logging.getLogger("icrcage.report")
@@ -346,18 +345,6 @@ def split_tables(rows: pd.DataFrame, cfg: dict[str, Any]) -> dict[str, pd.DataFr
 # writing
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _fmt(col: str, value: Any) -> str:
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return ""
@@ -410,8 +397,9 @@ def write_table(df: pd.DataFrame, out_dir: Path, name: str, title: str,
     """
     out_dir = Path(out_dir)
     csv_path, md_path = out_dir / f"{name}.csv", out_dir / f"{name}.md"
-    _atomic_write_text(csv_path, df.to_csv(index=False, lineterminator="\n"))
-    _atomic_write_text(md_path, to_markdown(df, title, source))
+    with output_set():  # the csv and its Markdown, together
+        atomic_write(csv_path, df.to_csv(index=False, lineterminator="\n"))
+        atomic_write(md_path, to_markdown(df, title, source))
     log.info("wrote %s and %s (%d rows)", csv_path, md_path, len(df))
     return csv_path, md_path
 
@@ -429,8 +417,10 @@ def make_tables(summaries_dir: Path, out_dir: Path, cfg: dict[str, Any] | None =
         check_meshes(summaries, Path(meshes_dir))
     rows = build_rows(summaries, cfg, load_published())
     tables = split_tables(rows, cfg)
-    for name, df in tables.items():
-        title = cfg["tables"][name].get("title") or name
-        label = re.sub(r"^table(\d+)$", r"Table \1", name)
-        write_table(df, Path(out_dir), name, f"{label} (regenerated): {title}", str(summaries_dir))
+    with output_set():  # every table of the stage, or none
+        for name, df in tables.items():
+            title = cfg["tables"][name].get("title") or name
+            label = re.sub(r"^table(\d+)$", r"Table \1", name)
+            write_table(df, Path(out_dir), name, f"{label} (regenerated): {title}",
+                        str(summaries_dir))
     return tables
