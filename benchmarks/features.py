@@ -1,7 +1,8 @@
 """Benchmark of the 2D feature table (thesis chapter 4): the target is <= 30 s on 2 cores.
 
 The whole table of the issue: the 13 known objects and 11 unknown ones (scikit-image's horse and the
-first ten MPEG-7 silhouettes of ``../shared/data/mpeg7`` sorted by name), 4,950 grasps each, the
+first ten MPEG-7 silhouettes of ``--mpeg7``, default the repository's ``data/mpeg7``: one of each
+of ten classes, the paper preset's), 4,950 grasps each, the
 eight features and D_S. Each repeat runs :func:`icrcage.grasp2d.stage.build_table` from the
 polygon files and images to the finished DataFrame, in this process (so after the first repeat the
 numba kernels are loaded); the first repeat is also reported alone ("cold": it loads the engine's
@@ -114,7 +115,7 @@ def figure(per_object: dict[str, float], median: float, path: Path) -> None:
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--repeats", type=int, default=5)
-    p.add_argument("--mpeg7", type=Path, default=REPO.parent / "shared" / "data" / "mpeg7")
+    p.add_argument("--mpeg7", type=Path, default=REPO / "data" / "mpeg7")
     p.add_argument("--out", type=Path, default=REPO / "results" / "benchmarks")
     p.add_argument("--no-cli", action="store_true", help="skip the fresh-process CLI timing")
     args = p.parse_args()

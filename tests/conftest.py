@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-WORKFLOW_FILES = ("Snakefile", "config", "workflow", "profiles")
+WORKFLOW_FILES = ("Snakefile", "config", "workflow", "profiles", "data")  # data: the paper's silhouettes
 #: variables of the calling shell that must not leak into a workflow run
 _RUN_ENV_DROP = ("MLFLOW_TRACKING_URI", "ICRCAGE_PARENT_RUN_ID", "ICRCAGE_TRACKING",
                  "ICRCAGE_MLFLOW_ARTIFACTS", "ICRCAGE_CONFIG_DIR", "SNAKEMAKE_PROFILE")
@@ -53,7 +53,7 @@ def private_tracking_store(tmp_path_factory):
 
 
 def copy_workflow(work: Path) -> Path:
-    """Copy the Snakefile, config/, workflow/ and profiles/ into ``work`` (created if needed)."""
+    """Copy the Snakefile, config/, workflow/, profiles/ and data/ into ``work`` (created if needed)."""
     work.mkdir(parents=True, exist_ok=True)
     for name in WORKFLOW_FILES:
         src = REPO / name

@@ -14,9 +14,9 @@ from icrcage.errors import UserError
 from icrcage.grasp2d.contacts import contact_points
 from icrcage.grasp2d.silhouettes import (load_silhouettes, silhouette_object, silhouette_sources)
 
-MPEG7 = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "mpeg7"
-needs_mpeg7 = pytest.mark.skipif(not MPEG7.is_dir(),
-                                 reason="../shared/data/mpeg7 (MPEG-7 silhouettes) is absent")
+REPO = Path(__file__).resolve().parents[1]
+#: the paper preset's ten unknown objects, carried in the repository (data/mpeg7/README.md)
+MPEG7 = REPO / "data" / "mpeg7"
 
 
 def disk(shape=(120, 160), centre=(80, 60), r=40, value=255):
@@ -115,10 +115,38 @@ def test_folders(tmp_path, caplog):
         load_silhouettes({"skimage": [], "folders": [str(tmp_path)]})
 
 
-@needs_mpeg7
-def test_the_first_ten_mpeg7_silhouettes():
-    objs = load_silhouettes({"skimage": [], "folders": [{"path": str(MPEG7), "first": 10}]})
-    assert [o.name for o in objs] == ["bird-1", "bird-2", "bottle-01", "bottle-02", "cup-1",
-                                      "cup-2", "fish-1", "fish-2", "guitar-1", "guitar-2"]
+def test_the_paper_presets_ten_mpeg7_silhouettes():
+    """The paper preset's unknown objects: ten files of the repository, one per class, each the
+    file its provenance (data/mpeg7/SHA256SUMS, README.md) names, read into valid polygons."""
+    import hashlib
+
+    from icrcage import config as icfg
+
+    section = icfg.stage(icfg.compose([], config_dir=REPO / "config"), "features")
+    [entry] = section["silhouettes"]["folders"]
+    assert entry["path"] == "data/mpeg7" and entry["required"] is True
+    sums = dict(reversed(line.split()) for line in (MPEG7 / "SHA256SUMS").read_text().splitlines())
+    assert sorted(entry["files"]) == sorted(sums)
+    readme = (MPEG7 / "README.md").read_text()
+    for name, digest in sums.items():
+        assert hashlib.sha256((MPEG7 / name).read_bytes()).hexdigest() == digest, name
+        assert f"| `{name}` |" in readme and digest in readme, name
+    objs = load_silhouettes({**section["silhouettes"], "skimage": [],
+                             "folders": [{**entry, "path": str(MPEG7)}]})
+    names = [o.name for o in objs]
+    assert names == [Path(f).stem for f in entry["files"]]
+    assert len({n.split("-")[0] for n in names}) == 10  # ten different classes
     for o in objs:
-        assert o.polygon.is_valid and o.polygon.exterior.is_ccw
+        assert o.polygon.is_valid and o.polygon.exterior.is_ccw and len(o.vertices) > 20
+
+
+def test_a_listed_silhouette_that_is_missing_is_one_error_line(tmp_path):
+    cv2.imwrite(str(tmp_path / "a.png"), disk(r=20))
+    folder = {"path": str(tmp_path), "files": ["a.png", "b.png"], "required": True}
+    with pytest.raises(UserError, match=r"b.png: no such silhouette image") as exc:
+        silhouette_sources({"skimage": [], "folders": [folder]})
+    assert "\n" not in str(exc.value)
+    with pytest.raises(UserError, match="'files' must be a list of file names"):
+        silhouette_sources({"skimage": [], "folders": [{**folder, "files": "a.png"}]})
+    assert [n for n, _, _ in silhouette_sources(
+        {"skimage": [], "folders": [{**folder, "files": ["a.png"]}]})] == ["a"]

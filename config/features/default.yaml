@@ -9,9 +9,13 @@ known: [circle, square, diamond, hShape, ring, sShape, bottle, driller, glass, h
 # Unknown objects (Figure 15): silhouettes through OpenCV findContours.
 silhouettes:
   skimage: [horse]            # images bundled with scikit-image (skimage.data.<name>)
-  folders:                    # folders of binary images: the `first` files sorted by name
-    # The thesis's ten unknown objects stand-in; skipped with a warning where ../shared is absent.
-    - {path: ../shared/data/mpeg7, first: 10, required: false}
+  folders:                    # folders of binary images: the `first` files sorted by name, or the `files` listed
+    # The thesis's ten unknown objects: one MPEG-7 silhouette of each of ten classes, in the
+    # repository (data/mpeg7/README.md: source, choice, sha256); a missing file is an error.
+    - path: data/mpeg7
+      files: [bird-1.gif, bottle-01.gif, cup-1.gif, fish-1.gif, guitar-1.gif, hammer-1.gif,
+              jar-1.gif, key-1.gif, spoon-1.gif, teddy-01.gif]
+      required: true
   threshold: 0.5              # foreground split, as a fraction of the image's value range
   size: 40.0                  # longer side of the object after scaling (units of the known objects)
   smoothing:                  # against the zig-zag of pixel contours the thesis blames

@@ -2,9 +2,10 @@
 
 As in the thesis, the outline comes from OpenCV's ``findContours``. Sources:
 
-* any folder of images a user names (``features.silhouettes.folders``: ``{path, first, required}``;
-  every file with an image suffix, sorted by name, the ``first`` of them; the object's name is the
-  file stem), e.g. ``../shared/data/mpeg7`` (MPEG-7 CE-Shape-1);
+* any folder of images a user names (``features.silhouettes.folders``: ``{path, first, files,
+  required}``; every file with an image suffix, sorted by name, the ``first`` of them, or exactly
+  the ``files`` listed, in that order; the object's name is the file stem), e.g. ``data/mpeg7``
+  (ten MPEG-7 CE-Shape-1 silhouettes, the paper preset's unknown objects; see its README.md);
 * the silhouettes that scikit-image ships (``features.silhouettes.skimage: [horse]``:
   ``skimage.data.horse``).
 
@@ -240,6 +241,19 @@ def image_files(folder: Path, first: int | None = None) -> list[Path]:
     return files[:first] if first is not None else files
 
 
+def listed_files(folder: Path, names) -> list[Path]:
+    """The files ``names`` (a list of file names) of ``folder``, in that order; a missing one is a
+    UserError naming it (a folder entry with ``files`` pins exactly which images a run uses)."""
+    if not isinstance(names, (list, tuple)) or not all(isinstance(n, str) and n for n in names):
+        raise UserError(f"{folder}: 'files' must be a list of file names, got {names!r}")
+    paths = [Path(folder) / n for n in names]
+    for path in paths:
+        if not path.is_file():
+            raise UserError(f"{path}: no such silhouette image (listed in "
+                            "features.silhouettes.folders)")
+    return paths
+
+
 def silhouette_sources(cfg: dict | None) -> list[tuple[str, str, object]]:
     """Every silhouette the config names, cheaply (no image is read).
 
@@ -257,7 +271,7 @@ def silhouette_sources(cfg: dict | None) -> list[tuple[str, str, object]]:
         if isinstance(entry, str):
             entry = {"path": entry}
         if not isinstance(entry, dict) or "path" not in entry:
-            raise UserError(f"features.silhouettes.folders: expected {{path, first, required}}, "
+            raise UserError(f"features.silhouettes.folders: expected {{path, first, files, required}}, "
                             f"got {entry!r}")
         folder = Path(str(entry["path"]))
         first = entry.get("first")
@@ -271,7 +285,11 @@ def silhouette_sources(cfg: dict | None) -> list[tuple[str, str, object]]:
                 log.warning("%s: no such folder; its silhouettes are skipped (required: false)",
                             folder)
             continue
-        files = image_files(folder, first)
+        listed = entry.get("files")
+        if listed is not None:
+            files = listed_files(folder, listed)
+        else:
+            files = image_files(folder, first)
         if not files:
             raise UserError(f"{folder}: no image files ({', '.join(IMAGE_SUFFIXES)})")
         for path in files:

@@ -42,7 +42,9 @@ DEFAULTS: dict = {
     "known": list(KNOWN_OBJECTS),
     "silhouettes": {
         "skimage": ["horse"],
-        "folders": [{"path": "../shared/data/mpeg7", "first": 10, "required": False}],
+        "folders": [{"path": "data/mpeg7", "required": True, "files": [
+            "bird-1.gif", "bottle-01.gif", "cup-1.gif", "fish-1.gif", "guitar-1.gif",
+            "hammer-1.gif", "jar-1.gif", "key-1.gif", "spoon-1.gif", "teddy-01.gif"]}],
         "threshold": 0.5,
         "size": 40.0,
         "smoothing": {"enabled": True, "resample_px": 1.0, "sigma_px": 2.0, "simplify_px": 0.25},
@@ -113,9 +115,12 @@ def object_names(section: dict | None) -> list[str]:
     """Every object of the table, known then unknown, without reading any image (cheap)."""
     from .silhouettes import silhouette_sources
 
+    from icrcage.names import check_object_name
+
     section = merged(section)
-    names = [str(n) for n in section["known"] or []]
-    names += [name for name, _, _ in silhouette_sources(section["silhouettes"])]
+    names = [check_object_name(str(n), "features.known") for n in section["known"] or []]
+    names += [check_object_name(name, source)
+              for name, source, _ in silhouette_sources(section["silhouettes"])]
     _check_unique(names)
     return names
 
@@ -403,7 +408,7 @@ def check_section(section: dict) -> None:
     folders = section["silhouettes"].get("folders")
     if not isinstance(folders, (list, tuple)):
         raise UserError(f"features.silhouettes.folders={folders!r}: expected a list of "
-                        "{path, first, required}")
+                        "{path, first, files, required}")
 
 
 def output_files(section: dict | None) -> dict[str, list[str]]:
