@@ -14,6 +14,8 @@ from icrcage.errors import UserError
 from icrcage.grasp2d.stage import input_files as feature_inputs
 from icrcage.grasp2d.stage import output_files as feature_outputs
 from icrcage.mesh.sources import object_names
+from icrcage.mesh.sources import source_files as mesh_source_files
+from icrcage.names import OBJECT_NAME
 
 min_version("9.0")
 
@@ -69,6 +71,7 @@ envvars:
 
 
 MESH_OBJECTS = checked(object_names, MESH)
+MESH_SOURCES = checked(mesh_source_files, MESH)  # object -> its user file (none: config only)
 ICR_OBJECTS = list(ICR["objects"] or MESH_OBJECTS)
 _unknown = sorted(set(ICR_OBJECTS) - set(MESH_OBJECTS))
 if _unknown:
@@ -90,7 +93,7 @@ FEATURE_INPUTS = checked(feature_inputs, FEATURES)  # its polygon files, silhoue
 
 
 wildcard_constraints:
-    object=r"[A-Za-z0-9_.\-]+",
+    object=OBJECT_NAME,  # icrcage.names: the rule the stages check every name against
     theta=r"[0-9]+(\.[0-9]+)?",
     variant=r"[A-Za-z0-9_]+-t[0-9]+",
 
@@ -142,6 +145,12 @@ def mesh_overrides(name):
     else:
         section.update(folders=MESH["folders"], clouds=MESH["clouds"])
     return icfg.to_overrides("mesh", section)
+
+
+def mesh_inputs(wildcards):
+    """The file a mesh job reads: the user's mesh or point cloud (an edit reruns the job); a
+    generated or YCB object has none, its config section (params) is what it depends on."""
+    return MESH_SOURCES.get(wildcards.object, [])
 
 
 def icr_backend(variant):

@@ -1,4 +1,6 @@
 rule mesh:
+    input:
+        mesh_inputs,
     output:
         ply="results/meshes/{object}.ply",
         stats="results/meshes/{object}.json",

@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from icrcage.errors import UserError
+from icrcage.names import check_object_name
 
 if TYPE_CHECKING:
     import numpy as np
@@ -37,6 +38,7 @@ __all__ = [
     "object_specs",
     "object_names",
     "object_spec",
+    "source_files",
     "load_source",
 ]
 
@@ -161,14 +163,6 @@ def _check_spec(name: str, spec) -> dict:
     return {**optional, **spec}
 
 
-def _check_name(name: str, where: str) -> str:
-    # the name becomes <out_dir>/<name>.ply and a Snakemake wildcard value
-    if not name or name.startswith(".") or any(c in name for c in "/\\\0") or "=" in name:
-        raise UserError(f"{where}: {name!r} cannot be an object name "
-                        "(no path separators, '=', or leading dot)")
-    return name
-
-
 def object_specs(mesh_cfg: dict) -> dict[str, dict]:
     """Every object the config names, with its completed spec, in order.
 
@@ -184,7 +178,7 @@ def object_specs(mesh_cfg: dict) -> dict[str, dict]:
     origin: dict[str, str] = {}
 
     def add(name: str, spec: dict, where: str) -> None:
-        _check_name(name, where)
+        check_object_name(name, where)  # the name becomes <out_dir>/<name>.ply and a wildcard
         if name in specs:
             raise UserError(f"{where}: duplicate object name {name!r} (also {origin[name]})")
         specs[name], origin[name] = spec, where
@@ -207,6 +201,14 @@ def object_specs(mesh_cfg: dict) -> dict[str, dict]:
 def object_names(mesh_cfg: dict) -> list[str]:
     """Names of every object of the ``mesh`` config section (see ``object_specs``); cheap."""
     return list(object_specs(mesh_cfg))
+
+
+def source_files(mesh_cfg: dict) -> dict[str, list[str]]:
+    """Object name -> the files its mesh is made from (a user mesh or point cloud; none for the
+    generated and YCB objects, whose config section is all they depend on); cheap, for the
+    Snakefile, so that an edited file reruns its mesh job."""
+    return {name: [spec["path"]] if spec["source"] in ("file", "cloud") else []
+            for name, spec in object_specs(mesh_cfg).items()}
 
 
 def object_spec(name: str, mesh_cfg: dict) -> dict:
