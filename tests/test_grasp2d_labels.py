@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import math
 
 import numpy as np
@@ -117,6 +118,18 @@ def test_a_good_label_file(tmp_path):
     assert list(read_label_files([p], N)) == ["D_a"]
 
 
+def test_a_byte_order_mark_and_an_empty_file(tmp_path, caplog):
+    """A spreadsheet's UTF-8 BOM is no part of the first column; a header alone warns."""
+    p = tmp_path / "D_bom.csv"
+    p.write_bytes(b"\xef\xbb\xbfobject,i,j,label\r\nsquare,12,62,1\r\n")
+    assert read_label_file(p, N) == {("square", 12, 62): 1.0}
+    empty = write(tmp_path, "object,i,j,label\n", name="D_none.csv")
+    with caplog.at_level(logging.WARNING, logger="icrcage.grasp2d"):
+        assert read_label_file(empty, N) == {}
+    assert [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING] == [
+        f"{empty}: no label rows after the header: its dataset is empty"]
+
+
 @pytest.mark.parametrize("body, message", [
     ("object,i,j,label\nsquare,1,2,0.5\nbanana,1,2,0.5\n", r":3: unknown object 'banana'"),
     ("object,i,j,label\nsquare,1,100,0.5\n", r":2: j=100 out of range 0..99"),
@@ -132,6 +145,7 @@ def test_a_good_label_file(tmp_path):
     ("object,i,label\nsquare,1,0.5\n", r":1: missing column\(s\) j"),
     ("", r":1: empty file"),
     ("object,i,j,label\nsquare,1\n", r":2: 2 fields, the header has 4"),
+    ("object,i,j,label\nsquare,1,2,0.5\nsquare,1,3,0.5,0.25\n", r":3: 5 fields, the header has 4"),
 ])
 def test_label_file_errors_name_file_and_line(tmp_path, body, message):
     p = write(tmp_path, body)

@@ -37,6 +37,7 @@ User label files (:func:`read_label_file`)
 from __future__ import annotations
 
 import csv
+import logging
 import math
 import re
 from pathlib import Path
@@ -50,6 +51,8 @@ from .objects import Object2D
 
 #: D_S in the thesis (§4.5.1, Figure 16, Appendix D).
 THESIS_DS = {"nonzero": 9915, "zero": 8948, "total": 18863, "nonzero_objects": 5}
+
+log = logging.getLogger("icrcage.grasp2d")
 
 SYNTHETIC = "D_S"
 #: Margin of the circle's "normals more than 90 degrees apart" test (on the dot product).
@@ -243,7 +246,8 @@ def read_label_file(path: str | Path, n_contacts: dict[str, int]) -> dict[tuple[
     out: dict[tuple[str, int, int], float] = {}
     first_line: dict[tuple[str, int, int], int] = {}
     try:
-        fh = open(path, newline="", encoding="utf-8")
+        # utf-8-sig: a byte-order mark (spreadsheet exports) is not part of the first column
+        fh = open(path, newline="", encoding="utf-8-sig")
     except OSError as exc:
         raise UserError(f"{path}: cannot read ({exc.strerror})") from None
     with fh:
@@ -271,7 +275,7 @@ def read_label_file(path: str | Path, n_contacts: dict[str, int]) -> dict[tuple[
             line = reader.line_num
             if not row or all(not c.strip() for c in row):
                 continue
-            if len(row) < len(header):
+            if len(row) != len(header):
                 raise UserError(f"{path}:{line}: {len(row)} fields, the header has {len(header)}")
             obj = row[col["object"]].strip()
             if obj not in n_contacts:
@@ -306,6 +310,8 @@ def read_label_file(path: str | Path, n_contacts: dict[str, int]) -> dict[tuple[
             if key not in out:
                 out[key] = label
                 first_line[key] = line
+    if not first_line:
+        log.warning("%s: no label rows after the header: its dataset is empty", path)
     return out
 
 
