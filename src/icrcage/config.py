@@ -58,14 +58,38 @@ def config_dir() -> Path:
     return (Path.cwd() / "config").resolve()
 
 
+#: a Hydra override's start (``key=``, ``+key=``, ``++key=``, ``~key``): two of them in one word
+#: mean that a quote was put back at the wrong end (see :func:`split_overrides`)
+_OVERRIDE_START = re.compile(r"(?:^|\s)(?:\+{0,2}[A-Za-z_][\w.@/-]*=|~[A-Za-z_])")
+
+
 def split_overrides(text: str | None) -> list[str]:
-    """Split a command-line override string (``"experiment=quick icr.thetas=[10,20]"``) with shlex."""
+    """Split a command-line override string (``"experiment=quick icr.thetas=[10,20]"``) with shlex.
+
+    Snakemake strips quote characters from both ends of a ``--config`` value, so
+    ``--config overrides="a=1 'b=[x,y]'"`` reaches the Snakefile as ``a=1 'b=[x,y]``. When the text
+    does not split, the quote is put back at the end or the start where that gives words that are
+    one override each (a word holding two overrides means the quote went to the wrong end); if
+    neither or both do, UserError.
+    """
     if not text:
         return []
     try:
         return shlex.split(text)
     except ValueError as exc:
-        raise UserError(f"overrides {text!r}: {exc}") from None
+        error = exc
+    splits = []
+    for quote in ("'", '"'):
+        for candidate in (text + quote, quote + text):
+            try:
+                words = shlex.split(candidate)
+            except ValueError:
+                continue
+            if all(len(_OVERRIDE_START.findall(w)) <= 1 for w in words) and words not in splits:
+                splits.append(words)
+    if len(splits) == 1:
+        return splits[0]
+    raise UserError(f"overrides {text!r}: {error}") from None
 
 
 def compose(overrides: Iterable[str] = (), config_dir: str | os.PathLike | None = None) -> dict:
