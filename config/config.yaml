@@ -10,6 +10,7 @@ defaults:
   - cage: default
   - features: default
   - learn: default
+  - survey: default
   - tracking: default
   - experiment: paper
   - _self_

@@ -27,3 +27,10 @@ learn:                        # two structures, three folds, a few iterations (l
     iterations: 20
   ablation:
     features: [f_lm]
+survey:                       # a small expert plan (10 grasps per object), so the app can be tried
+  per_object: 10
+  groups:
+    high: {count: 2}
+    low: {count: 2}
+    middle: {count: 3}
+    duplicates_per_group: 1

@@ -53,6 +53,11 @@ STAGES: dict[str, tuple[str, tuple[str, ...], str]] = {
         (),
         "grasp-quality networks of chapter 4.5: 10-fold CV, tables 6-11, figures 17-40  [key=value ...]",
     ),
+    "survey": (
+        "icrcage.survey.cli",
+        (),
+        "the grasp survey of chapter 4.3: plan | serve | invite NAME | export | tables  [key=value ...]",
+    ),
 }
 
 LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"

@@ -109,7 +109,11 @@ def compose(overrides: Iterable[str] = (), config_dir: str | os.PathLike | None 
         _write_cached(cached, data)
     # validated every time: the checks may be newer than the cached tree
     validate(data)
-    return data
+    # the survey's rater files are label files of the feature stage (expanded now: a folder's
+    # content may have changed since the tree was cached)
+    from icrcage.survey.settings import with_rater_files
+
+    return with_rater_files(data)
 
 
 def _hydra_compose(root: Path, overrides: list[str]) -> dict:
@@ -392,6 +396,13 @@ def validate(cfg: Mapping[str, Any]) -> None:
         from icrcage.learn.stage import check_section as check_learn
 
         check_learn(dict(learn))
+
+    survey = cfg.get("survey")
+    if isinstance(survey, Mapping):
+        # The survey checks its own keys (no web framework imported).
+        from icrcage.survey.settings import check_section as check_survey
+
+        check_survey(dict(survey))
 
 
 def validate_dag(cfg: Mapping[str, Any]) -> None:

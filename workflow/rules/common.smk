@@ -121,6 +121,7 @@ def final_outputs():
         *FEATURE_FILES["figures"],
         *cage_targets(),
         *learn_targets(),
+        *survey_targets(),
     ]
 
 
@@ -331,6 +332,43 @@ def learn_overrides(*keys):
     section = {k: v for k, v in LEARN_SECTION.items() if not keys or k in keys}
     return icfg.to_overrides("learn", section) + icfg.to_overrides(
         "features.labels", FEATURES.get("labels") or {}
+    )
+
+
+# ---- the grasp survey (thesis 4.3): icrcage.survey, rules in survey.smk -----------------------
+
+
+from icrcage.survey import settings as survey_settings  # noqa: E402
+from icrcage.survey import tables as survey_tables  # noqa: E402
+
+SURVEY = checked(survey_settings.check_section, CFG.get("survey") or {"enabled": False})
+# the expert plan and the rater tables need the network of survey.predictions (learn predict)
+SURVEY_ON = bool(SURVEY["enabled"]) and LEARN_ON
+SURVEY_PLAN = str(survey_settings.plan_path(SURVEY))
+SURVEY_RATERS = [str(p) for p in checked(survey_settings.rater_files, SURVEY["raters"])]
+SURVEY_TABLES = checked(survey_tables.output_files, SURVEY) if SURVEY_ON else []
+
+
+def survey_targets():
+    """The survey's plan and its rater tables, which `rule all` asks for."""
+    return [SURVEY_PLAN, *SURVEY_TABLES] if SURVEY_ON else []
+
+
+def survey_predictions():
+    """The predictions parquet of the survey.predictions network (the expert plan's groups)."""
+    return learn_prediction_files(SURVEY["predictions"])[0]
+
+
+def survey_duplicates():
+    """The duplicates files beside the rater files (consistency), those that exist."""
+    files = [survey_settings.duplicates_file(Path(p)) for p in SURVEY_RATERS]
+    return [str(p) for p in files if p.is_file()]
+
+
+def survey_overrides():
+    """The survey section, and the friction angle of the volunteer plan's force closure."""
+    return icfg.to_overrides("survey", SURVEY) + icfg.to_overrides(
+        "features", {"theta_deg": FEATURES["theta_deg"]}
     )
 
 
