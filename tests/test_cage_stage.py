@@ -59,7 +59,9 @@ def test_bad_value_through_the_command_line(tmp_path):
 
 
 def test_unknown_object_is_one_line(tmp_path):
-    res = _cage("object=teapot", "tracking.enabled=false", cwd=tmp_path)
+    # the stage looks for the name among the silhouettes too: none from folders here
+    res = _cage("object=teapot", "tracking.enabled=false", "features.silhouettes.folders=[]",
+                cwd=tmp_path)
     assert res.returncode == 2
     assert res.stderr.strip().splitlines()[-1].startswith("error: cage: teapot: not a known 2D")
 
@@ -71,9 +73,11 @@ def test_weights_summing_to_zero_are_refused():
 
 
 def test_output_files_follow_the_feature_objects():
-    files = output_files({}, {"known": ["square", "ring"]})
-    assert files["tables"] == ["results/cage/square.parquet", "results/cage/ring.parquet"]
-    assert len(files["figures"]) == 4
+    features = {"known": ["square", "ring"], "silhouettes": {"skimage": ["horse"], "folders": []}}
+    files = output_files({}, features)
+    assert files["tables"] == ["results/cage/square.parquet", "results/cage/ring.parquet",
+                               "results/cage/horse.parquet"]
+    assert len(files["figures"]) == 6
     assert output_files({"enabled": False}, {"known": ["square"]}) == {"tables": [],
                                                                        "figures": []}
 

@@ -98,13 +98,18 @@ def test_default_profile_is_found():
 def test_paper_dag():
     counts = dry_run("")
     # 13 objects; 3 thetas x 3 variants (cpu-t2 is both the main and a timed variant)
+    # the cage stage: every object of the feature table, the known ones and the silhouettes
+    from icrcage.grasp2d.stage import object_names as feature_objects
+
+    cage = len(feature_objects(config.compose([], config_dir=REPO / "config")["features"]))
+    assert cage > 13
     assert counts == {"mesh": 13, "icr": 13 * 3 * 3, "tables": 1, "figures": 13, "features": 1,
-                      "cage": 13, **LEARN_PAPER, "all": 1}
+                      "cage": cage, **LEARN_PAPER, "all": 1}
 
 
 def test_quick_dag_and_sweeps():
     assert dry_run("experiment=quick") == {"mesh": 3, "icr": 18, "tables": 1, "figures": 3,
-                                           "features": 1, "cage": 4, **LEARN_QUICK, "all": 1}
+                                           "features": 1, "cage": 5, **LEARN_QUICK, "all": 1}
     # a sweep over thetas: one folder per value
     assert dry_run("experiment=quick icr.thetas=[10,15,20,25]")["icr"] == 3 * 4 * 3
     # another main variant adds one per object and theta
@@ -215,16 +220,17 @@ def test_quick_tables_and_figures(quick_run):
         png = results / "figures" / f"{name}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", png
     assert "features: D_S has" in (results / "logs" / "features" / "features.log").read_text()
-    # partial cages (thesis 3.1): a sampled table per cage object, f_pc where it was computed
-    for obj in ("circle", "square", "hConcaveSmall", "vConcaveSmall"):
+    # partial cages (thesis 3.1): a sampled table per cage object (a silhouette among them),
+    # f_pc where it was computed (not where a finger starts inside the object)
+    for obj in ("circle", "square", "hConcaveSmall", "vConcaveSmall", "horse"):
         cage = pd.read_parquet(results / "cage" / f"{obj}.parquet")
-        assert len(cage) == 30 and cage["score"].between(0, 1).all()
+        valid = cage["start_valid"]
+        assert len(cage) == 30 and valid.sum() >= 20 and cage["score"][valid].between(0, 1).all()
         rows = table[table.object == obj]
-        assert rows["f_pc"].notna().sum() == 30
+        assert rows["f_pc"].notna().sum() == valid.sum()
         for name in (f"fig2_cage_{obj}", f"fig3_cage_{obj}"):
             png = results / "figures" / f"{name}.png"
             assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", png
-    assert table.loc[table.kind == "unknown", "f_pc"].isna().all()
     assert table.loc[table.object.isin(["diamond", "ring"]), "f_pc"].isna().all()
 
 

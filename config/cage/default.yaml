@@ -5,7 +5,7 @@
 # index plane); the feature table reads the scores as f_pc. Mirrors icrcage.cage.stage.DEFAULTS;
 # see docs/cage.md.
 enabled: true
-objects: null                 # null: the feature table's known objects (features.known)
+objects: null                 # null: every object of the feature table (known and silhouettes)
 grasps: null                  # null: every grasp i < j (4,950 with 100 contacts); N: a seeded sample
 seed: 0                       # per grasp with (object, i, j): OMPL, the goal sampler, physics; samples
 fingers:

@@ -16,7 +16,7 @@ features:
   silhouettes:
     folders: []
 cage:                         # partial cages: 30 seeded grasps of the convex and the notched objects
-  objects: [circle, square, hConcaveSmall, vConcaveSmall]
+  objects: [circle, square, hConcaveSmall, vConcaveSmall, horse]  # and a silhouette; diamond, ring: none
   grasps: 30
 learn:                        # two structures, three folds, a few iterations (learning stage)
   structures: [N_t1, N_t5d]

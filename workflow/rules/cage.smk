@@ -1,7 +1,8 @@
-# Partial-cage sampling (thesis 3.1): `icrcage cage ...`, one job per object (or shard).
-# Each job loads its polygon and contacts, runs the OMPL and pymunk estimators on the object's
-# grasps and writes results/cage/<object>.parquet (+ Figures 2-3 of that object); the features
-# rule reads the tables as the column f_pc. See docs/cage.md.
+# Partial-cage sampling (thesis 3.1): `icrcage cage ...`, one job per object of the feature
+# table (known polygons and silhouettes). Each job loads its polygon (a silhouette's from its
+# image, as the features stage does) and contacts, runs the OMPL and pymunk estimators on the
+# object's grasps and writes results/cage/<object>.parquet (+ Figures 2-3 of that object); the
+# features rule reads the tables as the column f_pc. See docs/cage.md.
 
 
 rule cage:
@@ -20,7 +21,7 @@ rule cage:
     log:
         "results/logs/cage/{object}.log",
     params:
-        config=cage_overrides(),
+        config=cage_overrides,
     conda:
         "../envs/icrcage.yaml"
     shell:

@@ -220,19 +220,11 @@ def features_overrides():
 # ---- partial cages (thesis 3.1): icrcage.cage, rules in cage.smk -----------------------------
 
 
+from icrcage.cage import sources as cage_sources  # noqa: E402
 from icrcage.cage.settings import output_files as cage_outputs  # noqa: E402
-from icrcage.grasp2d.objects import objects_dir as objects2d_dir  # noqa: E402
 
-CAGE_FILES = checked(cage_outputs, CAGE, FEATURES)  # role -> files: tables (one per object), figures
-_unknown = sorted(
-    Path(t).stem
-    for t in CAGE_FILES["tables"]
-    if not (objects2d_dir() / f"{Path(t).stem}.yaml").is_file()
-)
-if _unknown:
-    stop(
-        f"cage.objects: {', '.join(_unknown)} not among the known 2D objects ({objects2d_dir()})"
-    )
+# role -> files: tables (one per object of the feature table, or of cage.objects), figures
+CAGE_FILES = checked(cage_outputs, CAGE, FEATURES)
 CAGE_FIGURES = (
     [f"{CAGE['figures_dir']}/fig{n}_cage_{{object}}.png" for n in (2, 3)]
     if CAGE["enabled"] and CAGE["figures"]["enabled"]
@@ -246,17 +238,14 @@ def cage_targets():
 
 
 def cage_polygon(wildcards):
-    """The polygon file a cage job reads: config/objects2d/<object>.yaml."""
-    return str(objects2d_dir() / f"{wildcards.object}.yaml")
+    """The file a cage job reads: config/objects2d/<object>.yaml, or the silhouette's image."""
+    return cage_sources.input_files(wildcards.object, FEATURES)
 
 
-def cage_overrides():
-    """The cage section but its object list (a job is one object), and the contacts it shares
-    with the feature table."""
-    section = {k: v for k, v in CAGE.items() if k != "objects"}
-    return icfg.to_overrides("cage", section) + icfg.to_overrides(
-        "features.contacts", FEATURES["contacts"]
-    )
+def cage_overrides(wildcards):
+    """The cage section but its object list (a job is one object), the contacts it shares with
+    the feature table, and where the object's polygon comes from (icrcage.cage.sources)."""
+    return cage_sources.job_overrides(CAGE, FEATURES, wildcards.object)
 
 
 def features_cage_overrides():
@@ -374,7 +363,7 @@ def survey_overrides():
 
 # ---- MLflow: one parent run per invocation, stage runs nested under it ----------------------
 
-PARENT_RUN = {"id": None}
+PARENT_RUN = {"id": None, "name": None, "tags": {}}  # a sweep (sweep.smk) names and tags it
 
 
 onstart:
@@ -387,9 +376,10 @@ onstart:
         uri = tracking.tracking_uri(TRACKING)
         run_id = tracking.start_parent_run(
             TRACKING,
-            run_name=f"pipeline-{CFG['name']}",
+            run_name=PARENT_RUN["name"] or f"pipeline-{CFG['name']}",
             params=CFG,
-            tags={"icrcage.experiment": CFG["name"], "icrcage.overrides": " ".join(OVERRIDES)},
+            tags={"icrcage.experiment": CFG["name"], "icrcage.overrides": " ".join(OVERRIDES),
+                  **PARENT_RUN["tags"]},
         )
         PARENT_RUN["id"] = run_id
         env = {tracking.ENV_URI: uri}

@@ -3,8 +3,9 @@
     icrcage cage object=NAME [-q] [KEY=VALUE ...]
     python -m icrcage.cage.cli ...               (the same, without the top-level dispatcher)
 
-``object=NAME`` names a known 2D object (config/objects2d/NAME.yaml; without it, every object of
-the stage runs, one after another). Every other ``KEY=VALUE`` is a Hydra override of the whole
+``object=NAME`` names an object of the feature table: a known 2D object (config/objects2d/NAME.yaml)
+or a silhouette of ``features.silhouettes`` (without it, every object of the stage runs, one after
+another). Every other ``KEY=VALUE`` is a Hydra override of the whole
 config tree, e.g. ``cage.planning.planner=RRTConnect``, ``cage.grasps=50`` or ``experiment=quick``;
 the contacts follow ``features.contacts``. Writes ``cage.out_dir``/NAME.parquet and the figures
 fig2_cage_NAME.png, fig3_cage_NAME.png under ``cage.figures_dir``, and logs the run to MLflow.
@@ -39,7 +40,7 @@ def _run(argv: list[str], log: logging.Logger) -> int:
     features = cfg.get("features") or {}
     for name in own.get("object") or object_names(section, features):
         run_object(section, name, contacts=(features.get("contacts") or None),
-                   tracking=cfg.get("tracking"))
+                   tracking=cfg.get("tracking"), features=features)
     return 0
 
 

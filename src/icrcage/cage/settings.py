@@ -132,13 +132,17 @@ def check_section(section: dict) -> dict:
 
 
 def object_names(section: dict | None, features: dict | None = None) -> list[str]:
-    """The objects of the stage: ``cage.objects``, else the feature table's known objects."""
-    from icrcage.grasp2d.stage import merged as features_merged
+    """The objects of the stage: ``cage.objects``, else every object of the feature table (known
+    polygons and silhouettes, :func:`~.sources.object_sources`). UserError (one line) for a name
+    of ``cage.objects`` that the feature table does not hold."""
+    from .sources import check_objects, object_sources
 
     s = merged(section)
     if s["objects"] is not None:
-        return [str(o) for o in s["objects"]]
-    return [str(o) for o in features_merged(features)["known"] or []]
+        names = [str(o) for o in s["objects"]]
+        check_objects(names, features)
+        return names
+    return list(object_sources(features))
 
 
 def output_files(section: dict | None, features: dict | None = None) -> dict[str, list[str]]:

@@ -1,9 +1,9 @@
 """The partial-cage stage: per object, every grasp's escape statistics and partial-cage score.
 
-``run_object(section, name, contacts)`` loads one known 2D object and its contacts with the
-feature stage's own functions (:func:`icrcage.grasp2d.objects.load_known`,
-:func:`icrcage.grasp2d.contacts.contact_points`), runs both estimators on its grasps (all
-4,950, or a seeded sample of ``cage.grasps``) and writes
+``run_object(section, name, contacts, features=...)`` loads one object of the feature table (a
+known polygon or a silhouette, :func:`.sources.load_object`) and its contacts with the feature
+stage's own functions (:func:`icrcage.grasp2d.contacts.contact_points`), runs both estimators on
+its grasps (all 4,950, or a seeded sample of ``cage.grasps``) and writes
 
 * ``<out_dir>/<object>.parquet``: per grasp ``object, i, j``, the fingers, the raw statistics
   (``plan_*``, ``path_*``, ``phys_*``), the components ``q_plan ... q_time`` and ``score``;
@@ -21,8 +21,6 @@ import zlib
 from pathlib import Path
 
 import numpy as np
-
-from icrcage.errors import UserError
 
 from . import score as scoring
 from .model import CageObject, Formation, grasp_fingers, turning
@@ -99,16 +97,18 @@ def evaluate_formation(f: Formation, section: dict, pieces, seed) -> dict:
 
 def compute_object(section: dict, name: str, contacts: dict | None = None,
                    grasps: tuple[np.ndarray, np.ndarray] | None = None,
-                   keep_paths: bool = False, progress: bool = True):
-    """The cage table of one known object.
+                   keep_paths: bool = False, progress: bool = True,
+                   features: dict | None = None):
+    """The cage table of one object of the feature table.
 
     Parameters
     ----------
     section : dict, the cage section (merged and checked here)
-    name : str, a known object (config/objects2d/<name>.yaml)
+    name : str, a known object (config/objects2d/<name>.yaml) or a silhouette of ``features``
     contacts : dict, ``features.contacts`` (``n``, ``offset``), default 100 and 0.5
     grasps : (i, j) arrays, optional: evaluate these grasps instead of the selection
     keep_paths : bool, return every grasp's paths (for the figures and tests)
+    features : dict, the ``features`` section that lists the objects (default: its defaults)
 
     Returns
     -------
@@ -119,12 +119,13 @@ def compute_object(section: dict, name: str, contacts: dict | None = None,
     import pandas as pd
 
     from icrcage.grasp2d.contacts import contact_points
-    from icrcage.grasp2d.objects import load_known
+
+    from .sources import load_object
 
     s = check_section(section)
     contacts = {"n": 100, "offset": 0.5, **(contacts or {})}
     t0 = time.perf_counter()
-    obj2d = load_known([name])[0]
+    obj2d = load_object(name, features)
     c = contact_points(obj2d.vertices, contacts["n"], contacts["offset"], name=name)
     obj = CageObject.from_vertices(name, obj2d.vertices, s["resolution_fraction"])
     pieces = convex_pieces(obj.vertices, s["physics"]["decomposition_tolerance"] * obj.radius)
@@ -206,22 +207,24 @@ def _mean_escaped(steps: np.ndarray, max_steps: int) -> np.ndarray:
 
 
 def run_object(section: dict | None, name: str, contacts: dict | None = None,
-               tracking: dict | None = None, params: dict | None = None) -> dict:
-    """Compute one object's table and figures and write them (module docs); returns a summary."""
+               tracking: dict | None = None, params: dict | None = None,
+               features: dict | None = None) -> dict:
+    """Compute one object's table and figures and write them (module docs); returns a summary.
+
+    ``features`` (the ``features`` section) says which objects there are: the known polygons and
+    the silhouettes (default: the section's defaults)."""
     from icrcage.grasp2d.stage import parquet_bytes
     from icrcage.outputs import atomic_write, output_set
     from icrcage.tracking import stage_run
 
-    s = check_section(section)
-    from icrcage.grasp2d.objects import objects_dir
+    from .sources import require_object
 
-    if not (objects_dir() / f"{name}.yaml").is_file():
-        known = sorted(p.stem for p in objects_dir().glob("*.yaml"))
-        raise UserError(f"cage: {name}: not a known 2D object (the stage takes: "
-                        f"{', '.join(known)})")
+    s = check_section(section)
+    require_object(name, features)  # before an MLflow run or a file is made
     with stage_run("cage", params=params or {**s, "object": name, "contacts": contacts},
                    tracking=tracking, run_name=f"cage-{name}") as run:
-        table, info = compute_object(s, name, contacts, keep_paths=s["figures"]["enabled"])
+        table, info = compute_object(s, name, contacts, keep_paths=s["figures"]["enabled"],
+                                     features=features)
         out = Path(s["out_dir"]) / f"{name}.parquet"
         with output_set():  # the table and its figures, or none; the table last
             figures = []
