@@ -8,6 +8,7 @@ defaults:
   - icr: default
   - report: default
   - cage: default
+  - physics: default
   - features: default
   - learn: default
   - survey: default

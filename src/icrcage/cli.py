@@ -43,6 +43,11 @@ STAGES: dict[str, tuple[str, tuple[str, ...], str]] = {
         (),
         "partial-cage scores of 2D grasps (OMPL + pymunk): results/cage/<object>.parquet  [key=value ...]",
     ),
+    "physics": (
+        "icrcage.physics.cli",
+        (),
+        "physics-simulated grasp labels D_P (pymunk pinch, lift, shake): results/physics/<object>.parquet  [key=value ...]",
+    ),
     "features": (
         "icrcage.grasp2d.cli",
         (),

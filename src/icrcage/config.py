@@ -390,6 +390,13 @@ def validate(cfg: Mapping[str, Any]) -> None:
 
         check_cage(dict(cage))
 
+    physics = cfg.get("physics")
+    if isinstance(physics, Mapping):
+        # The physics-label stage checks its own keys (no pymunk imported).
+        from icrcage.physics.settings import check_section as check_physics
+
+        check_physics(dict(physics))
+
     learn = cfg.get("learn")
     if isinstance(learn, Mapping) and learn.get("enabled", False):
         # The learning stage checks its own keys (no torch imported).
