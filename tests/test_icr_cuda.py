@@ -276,7 +276,8 @@ def test_emulated_s0_is_bit_for_bit_numbas_on_a_jittered_sphere():
         deg = dev.alloc(el.n)
         dev.htod(deg, el.degenerate.astype(np.uint8))
         out = dev.alloc(p.matrix_bytes)
-        dev.launch("s0_words", p.rows * p.w, bufs[0], bufs[1], deg, el.n, p.w, cos2, out)
+        dev.launch("s0_words", p.rows * p.w, bufs[0], bufs[1], bufs[0], deg, el.n, p.w, 0, cos2,
+                   0.0, out)
         got = np.empty((p.rows, p.w), np.uint64)
         dev.dtoh(got, out)
         assert not got[el.n:].any()

@@ -32,6 +32,7 @@ curvature_radius: 0.2         # f_c neighbourhood, fraction of D_o
 icr_radius: 5                 # f_id / f_is: +-5 neighbours, 11 x 11 = 121 pairs
 bbox: oriented                # D_o: minimum-area rectangle (rotation invariant) or `axis`
 threads: 1                    # ICR engine kernels (100 contacts: one thread is fastest)
+max_opening: null             # the hand's opening (object units): contacts farther apart are not in S^0 (f_id, f_is); null = no limit
 labels:
   synthetic: true             # D_S of Appendix D (column label_D_S)
   files: []                   # user label CSVs object,i,j,label -> column label_<file stem>

@@ -12,3 +12,4 @@ timing:
   # benchmarks/icr_backends.py takes medians of 3 of every variant.
   repeats_by_variant: {reference-t1: 1}
 figure_theta: 20            # theta of figures 8 and 9; one of `thetas`
+max_opening: null           # the hand's opening (mesh units): pairs of triangles whose centroids lie farther apart never form an ICR; null = no limit

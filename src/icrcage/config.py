@@ -360,6 +360,9 @@ def validate(cfg: Mapping[str, Any]) -> None:
     ):
         raise UserError(f"icr.objects={objects!r}: expected null (every object) or a list of names")
     _check_theta(icr.get("figure_theta"), "icr.figure_theta")
+    from icrcage.icr.engine import check_max_opening
+
+    check_max_opening(icr.get("max_opening"), "icr.max_opening")
 
     mesh = cfg["mesh"]
     tf = mesh.get("target_faces")

@@ -192,6 +192,12 @@ def icr_repeats(variant):
     return icfg.timing_repeats(ICR, variant)
 
 
+def icr_opening_option():
+    """`--max-opening D` when icr.max_opening is set (the hand's opening, mesh units), else ''."""
+    d = ICR.get("max_opening")
+    return "" if d is None else f"--max-opening {float(d)!r}"
+
+
 def tables_overrides():
     """What the tables read: report.* but figures (analogues of the ICR objects only), and the
     ICR selection (objects resolved, thetas)."""

@@ -13,6 +13,7 @@ rule icr:
         threads=lambda wildcards: icr_threads(wildcards.variant),
         repeats=lambda wildcards: icr_repeats(wildcards.variant),
         out=lambda wildcards, output: folder_of(output.summary),
+        opening=icr_opening_option(),
     threads: lambda wildcards: icr_job_threads(wildcards.variant)
     resources:
         mem_mb=icr_mem_mb,
@@ -22,5 +23,5 @@ rule icr:
         "../envs/icrcage.yaml"
     shell:
         "icrcage icr {input.mesh:q} --theta {wildcards.theta} --backend {params.backend}"
-        " --threads {params.threads} --repeats {params.repeats} --out {params.out:q}"
+        " --threads {params.threads} --repeats {params.repeats} --out {params.out:q} {params.opening}"
         " > {log:q} 2>&1"

@@ -31,6 +31,11 @@ feature lies in [0, 1]:
           at once by one run of the ICR engine on the cycle graph of the contacts, which lists
           every ICR (h, i, j) up to h = r (:func:`icr_levels`).
 
+The hand's opening (``max_opening`` = D, object units; default None, no limit): a pair of contacts
+farther apart than D never enters S^0, as in the ICR engine (:func:`icrcage.icr.run_icr`). It
+counts as not in force closure in f_id and f_is (the ICR features); f_fc and f_hfc, which rate
+the grasp line's angles, are unchanged.
+
 Choices the thesis leaves open (documented in docs/grasp2d.md):
 
 * Ray casts start at ``p + eps n`` (``eps = 1e-7 D_o``), just outside the boundary: a ray running
@@ -89,6 +94,9 @@ class FeatureSettings:
       Which bounding box gives D_o.
     threads : int
       Threads of the ICR engine's kernels.
+    max_opening : float or None
+      The hand's opening D in object units (None: no limit): contact pairs farther apart are not
+      in S^0 for f_id and f_is.
     """
 
     theta_deg: float = 20.0
@@ -97,6 +105,7 @@ class FeatureSettings:
     icr_radius: int = 5
     bbox: str = "oriented"
     threads: int = 1
+    max_opening: float | None = None
 
     def check(self) -> None:
         """Raise UserError for an impossible value."""
@@ -112,6 +121,9 @@ class FeatureSettings:
             raise UserError(f"features.bbox={self.bbox!r}: choose 'oriented' or 'axis'")
         if not isinstance(self.threads, int) or self.threads < 1:
             raise UserError(f"features.threads={self.threads!r}: must be an integer >= 1")
+        from icrcage.icr.engine import check_max_opening
+
+        check_max_opening(self.max_opening, "features.max_opening")
 
 
 # --------------------------------------------------------------------------------------------
@@ -174,7 +186,7 @@ def free_rays(polygon, points: np.ndarray, normals: np.ndarray, directions: np.n
 
 
 def icr_levels(points: np.ndarray, normals: np.ndarray, theta_deg: float, h_max: int,
-               threads: int = 1) -> np.ndarray:
+               threads: int = 1, max_opening: float | None = None) -> np.ndarray:
     """For every pair of contacts, the largest adjacency distance ``h <= h_max`` of an ICR.
 
     The contacts become the ICR engine's elements on their cycle graph
@@ -191,6 +203,8 @@ def icr_levels(points: np.ndarray, normals: np.ndarray, theta_deg: float, h_max:
     h_max : int
     threads : int
       Threads of the engine's ``cpu`` back-end.
+    max_opening : float, optional
+      The hand's opening: contacts farther apart never form an ICR (None: no limit).
 
     Returns
     -------
@@ -205,7 +219,7 @@ def icr_levels(points: np.ndarray, normals: np.ndarray, theta_deg: float, h_max:
     icr_log.setLevel(logging.WARNING)  # one line per level and object would drown the progress
     try:
         res = run_icr(el, float(theta_deg), backend="cpu", threads=int(threads),
-                      max_levels=int(h_max) + 1, triplets=True)
+                      max_levels=int(h_max) + 1, triplets=True, max_opening=max_opening)
     finally:
         icr_log.setLevel(old)
     t = res.triplets
@@ -214,6 +228,29 @@ def icr_levels(points: np.ndarray, normals: np.ndarray, theta_deg: float, h_max:
     levels[t["i"], t["j"]] = t["h"]
     levels[t["j"], t["i"]] = t["h"]
     return levels
+
+
+def within_opening(points: np.ndarray, max_opening: float) -> np.ndarray:
+    """Pairs of contacts within the hand's opening, by the ICR engine's test
+    (:func:`icrcage.icr._kernels.centre_distance2`: squared differences summed in coordinate
+    order, compared with ``max_opening ** 2``).
+
+    Parameters
+    ----------
+    points : (n, d) float64
+    max_opening : float
+
+    Returns
+    -------
+    within : (n, n) bool
+    """
+    from icrcage.icr.engine import opening_limit2
+
+    diff = points[:, None, :] - points[None, :, :]
+    dist2 = np.zeros(diff.shape[:2])
+    for c in range(points.shape[1]):  # the kernel's order of additions, not numpy's pairwise sum
+        dist2 += diff[..., c] * diff[..., c]
+    return ~(dist2 > opening_limit2(max_opening))
 
 
 def window_counts(mask: np.ndarray, r: int) -> np.ndarray:
@@ -310,6 +347,8 @@ def compute_features(polygon, contacts: Contacts, settings: FeatureSettings | No
     fhat_m = np.where(dist > 0, fhat_m, -1.0)
     fc_m = force_closure_mask(P[:, None, :], N[:, None, :], P[None, :, :], N[None, :, :],
                               s.theta_deg)
+    # S^0 of the ICR features: force closure within the hand's opening (the engine's test)
+    s0_m = fc_m if s.max_opening is None else fc_m & within_opening(P, s.max_opening)
     cos_t = math.cos(math.radians(s.theta_deg))
     fhat = fhat_m[i, j]
     f_fc = np.where((fhat > cos_t) & fc_m[i, j], (fhat - cos_t) / (1.0 - cos_t), 0.0)
@@ -336,8 +375,8 @@ def compute_features(polygon, contacts: Contacts, settings: FeatureSettings | No
     f_c = (fc_point[i] + fc_point[j]) / 2.0
 
     r = s.icr_radius
-    f_id = window_counts(fc_m, r)[i, j] / float((2 * r + 1) ** 2)
-    levels = icr_levels(P, N, s.theta_deg, r, threads=s.threads)
+    f_id = window_counts(s0_m, r)[i, j] / float((2 * r + 1) ** 2)
+    levels = icr_levels(P, N, s.theta_deg, r, threads=s.threads, max_opening=s.max_opening)
     f_is = np.maximum(levels[i, j], 0).astype(np.float64) / r
 
     out = {"f_fc": f_fc, "f_hfc": f_hfc, "f_lm": f_lm, "f_a": f_a, "f_oc": f_oc, "f_c": f_c,

@@ -56,6 +56,7 @@ DEFAULTS: dict = {
     "icr_radius": 5,
     "bbox": "oriented",
     "threads": 1,
+    "max_opening": None,
     "labels": {"synthetic": True, "files": []},
     # The partial-cage stage's tables (<cage_dir>/<object>.parquet, column score) -> f_pc;
     # None: f_pc is NaN. The workflow sets it when the cage stage is enabled.
@@ -91,7 +92,7 @@ def settings_of(section: dict) -> FeatureSettings:
     s = FeatureSettings(
         theta_deg=section["theta_deg"], directions=section["directions"],
         curvature_radius=section["curvature_radius"], icr_radius=section["icr_radius"],
-        bbox=section["bbox"], threads=section["threads"],
+        bbox=section["bbox"], threads=section["threads"], max_opening=section["max_opening"],
     )
     s.check()
     return s

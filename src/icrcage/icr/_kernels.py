@@ -100,14 +100,19 @@ def popcount_rows(matrix):
 # --------------------------------------------------------------------------------------------
 
 
-@njit(cache=True)
-def s0_reference(points, normals, degenerate, cos2):
-    """S^0 as a dense bit matrix: every pair i < j tested, the result mirrored.
+@njit(inline="always", cache=True)
+def centre_distance2(centres, a, b):
+    """|c_a - c_b|^2 of two element centres, summed over the coordinates in order (the opening
+    test of every back-end: the same expression, symmetric in ``a`` and ``b`` bit for bit)."""
+    d2 = 0.0
+    for c in range(centres.shape[1]):
+        dc = centres[a, c] - centres[b, c]
+        d2 += dc * dc
+    return d2
 
-    Returns
-    -------
-    s0 : (n, ceil(n / 64)) uint64
-    """
+
+@njit(inline="always", cache=True)
+def _s0_reference_body(points, normals, degenerate, cos2, centres, max2, opening):
     n = points.shape[0]
     w = (n + 63) >> 6
     s0 = np.zeros((n, w), np.uint64)
@@ -117,10 +122,30 @@ def s0_reference(points, normals, degenerate, cos2):
         for j in range(i + 1, n):
             if degenerate[j]:
                 continue
+            if opening and centre_distance2(centres, i, j) > max2:
+                continue
             if fc_elements(points, normals, i, j, cos2):
                 s0[i, j >> 6] |= U1 << np.uint64(j & 63)
                 s0[j, i >> 6] |= U1 << np.uint64(i & 63)
     return s0
+
+
+@njit(cache=True)
+def s0_reference(points, normals, degenerate, cos2):
+    """S^0 as a dense bit matrix: every pair i < j tested, the result mirrored.
+
+    Returns
+    -------
+    s0 : (n, ceil(n / 64)) uint64
+    """
+    return _s0_reference_body(points, normals, degenerate, cos2, normals, 0.0, False)
+
+
+@njit(cache=True)
+def s0_reference_within(points, normals, degenerate, cos2, centres, max2):
+    """:func:`s0_reference` with the hand's opening: a pair whose centres (``centres`` (n, d)
+    float64) lie farther apart than sqrt(``max2``) never enters S^0 (tested before the cones)."""
+    return _s0_reference_body(points, normals, degenerate, cos2, centres, max2, True)
 
 
 @njit(cache=True)
@@ -314,12 +339,40 @@ def _pair_must_pass(a, b, normals, centres, radii, cos_acc, sin_acc, d):
     return _accepts(dist2, dot_a, dot_b, radii[a] + radii[b], cos_acc, sin_acc, cos_acc, sin_acc)
 
 
+#: Relative margin of the opening bounds: far above float64 rounding of the distances.
+OPENING_MARGIN = 1e-9
+
+
+@njit(inline="always", cache=True)
+def _group_distance(a, centres, g, g_centre, d):
+    dist2 = 0.0
+    for c in range(d):
+        dc = g_centre[g, c] - centres[a, c]
+        dist2 += dc * dc
+    return np.sqrt(dist2)
+
+
+@njit(inline="always", cache=True)
+def _beyond(a, centres, g, g_centre, g_radius, max_open, d):
+    """True when every centre of group ``g`` lies farther than ``max_open`` from element ``a``'s
+    (the group's sphere covers its elements' centres)."""
+    return (_group_distance(a, centres, g, g_centre, d)
+            > (max_open + g_radius[g]) * (1.0 + OPENING_MARGIN))
+
+
+@njit(inline="always", cache=True)
+def _within(a, centres, g, g_centre, g_radius, max_open, d):
+    """True when every centre of group ``g`` lies within ``max_open`` of element ``a``'s."""
+    return (_group_distance(a, centres, g, g_centre, d) + g_radius[g]
+            < max_open * (1.0 - OPENING_MARGIN))
+
+
 @njit(parallel=True, cache=True)
 def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
                     blk_centre, blk_radius, blk_axis, blk_cos_pair, blk_cos_dir, blk_sin_dir,
                     grp_centre, grp_radius, grp_axis, grp_cos_pair, grp_cos_dir, grp_sin_dir,
                     grp_cos_acc, grp_sin_acc, cos_dir, sin_dir, cos_acc, sin_acc, cos_pair,
-                    out, out_mask, nthreads):
+                    opening, max_open, max2, out, out_mask, nthreads):
     """Upper triangle (j > i) of S^0 in the engine's element order, decided group by group.
 
     Elements are bounded in blocks of 64 (one word) and groups of 8 consecutive elements: a
@@ -360,6 +413,11 @@ def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
       cos and sin of theta' and of theta''.
     cos_pair : float
       cos(2 theta'), for the per-pair normal test.
+    opening : bool
+      Whether the hand's opening applies: pairs whose centres lie farther apart than
+      ``max_open`` (``max2`` its square, the exact test of :func:`centre_distance2`) are not in
+      S^0. A block or group is skipped when its bounding sphere lies beyond ``max_open`` of the
+      element's centre, and set whole only when it lies within, both with a relative margin.
     out : (n, ceil(n / 64)) uint64
       Zeros on entry (``np.zeros``: pages the kernel never writes are never touched); receives
       the upper triangle.
@@ -374,6 +432,8 @@ def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
             if degenerate[a]:
                 continue
             for blk in range(a >> 6, w):
+                if opening and _beyond(a, centres, blk, blk_centre, blk_radius, max_open, d):
+                    continue
                 if not _may_pass(a, normals, centres, radii, blk, blk_centre, blk_radius, blk_axis,
                                  blk_cos_pair, blk_cos_dir, blk_sin_dir, cos_dir, sin_dir, d):
                     continue
@@ -385,12 +445,16 @@ def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
                     stop = min(n, (g + 1) << 3)
                     if start >= stop:
                         continue
+                    if opening and _beyond(a, centres, g, grp_centre, grp_radius, max_open, d):
+                        continue
                     if not _may_pass(a, normals, centres, radii, g, grp_centre, grp_radius,
                                      grp_axis, grp_cos_pair, grp_cos_dir, grp_sin_dir, cos_dir,
                                      sin_dir, d):
                         continue
                     if _must_pass(a, normals, centres, radii, g, grp_centre, grp_radius, grp_axis,
-                                  grp_cos_acc, grp_sin_acc, cos_acc, sin_acc, d):
+                                  grp_cos_acc, grp_sin_acc, cos_acc, sin_acc, d) and (
+                            not opening
+                            or _within(a, centres, g, grp_centre, grp_radius, max_open, d)):
                         for b in range(start, stop):
                             if not degenerate[b]:
                                 word |= U1 << np.uint64(b & 63)
@@ -402,6 +466,8 @@ def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
                         for c in range(d):
                             dn -= normals[a, c] * normals[b, c]
                         if dn < cos_pair:
+                            continue
+                        if opening and centre_distance2(centres, a, b) > max2:
                             continue
                         if _pair_must_pass(a, b, normals, centres, radii, cos_acc, sin_acc, d):
                             word |= U1 << np.uint64(b & 63)
@@ -719,9 +785,19 @@ def max_threads() -> int:
     return int(numba.config.NUMBA_NUM_THREADS)
 
 
+def s0_rows(points, normals, degenerate, rows, cos2, centres=None, max2=np.inf):
+    """Rows of S^0 for the elements ``rows``: (len(rows), n) bool, by the same predicate.
+
+    ``centres`` (n, d) float64 and ``max2``, the hand's opening squared: pairs whose centres lie
+    farther apart never enter S^0 (default: no limit).
+    """
+    if centres is None:
+        centres, max2 = normals, np.inf
+    return _s0_rows(points, normals, degenerate, rows, cos2, centres, float(max2))
+
+
 @njit(parallel=True, cache=True)
-def s0_rows(points, normals, degenerate, rows, cos2):
-    """Rows of S^0 for the elements ``rows``: (len(rows), n) bool, by the same predicate."""
+def _s0_rows(points, normals, degenerate, rows, cos2, centres, max2):
     n = points.shape[0]
     out = np.zeros((rows.shape[0], n), np.bool_)
     for r in prange(rows.shape[0]):
@@ -730,6 +806,8 @@ def s0_rows(points, normals, degenerate, rows, cos2):
             continue
         for b in range(n):
             if b != a and not degenerate[b]:
+                if centre_distance2(centres, a, b) > max2:
+                    continue
                 out[r, b] = fc_elements(points, normals, a, b, cos2)
     return out
 

@@ -1,4 +1,5 @@
-"""``icrcage icr MESH --theta DEG [--backend reference|cpu|cuda|auto] [--threads N] [--out DIR]``.
+"""``icrcage icr MESH --theta DEG [--backend reference|cpu|cuda|auto] [--threads N] [--out DIR]
+[--max-opening D]``.
 
 Runs the ICR engine on one mesh exactly as given (no remeshing, face order kept) and writes
 ``summary.json``, ``element_q.npz``, ``regions.npz`` and ``best_icr.ply`` to DIR.
@@ -31,6 +32,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "named by the back-end that ran)")
     p.add_argument("--repeats", type=int, default=1,
                    help="run R times and report the median timings (results must agree)")
+    p.add_argument("--max-opening", type=float, default=None, metavar="D",
+                   help="the hand's opening in mesh units: pairs of triangles whose centroids lie "
+                        "farther apart never form an ICR (default: no limit)")
     p.add_argument("--triplets", action="store_true",
                    help="also write triplets.npz: every ICR (h, i, j), i < j (can be huge)")
     p.add_argument("--no-track", action="store_true", help="do not log the run to MLflow")
@@ -43,8 +47,11 @@ def _comparable(summary: dict) -> dict:
 
 def run(mesh: str, theta: float, backend: str = "cpu", threads: int | None = None,
         out: str | None = None, repeats: int = 1, track: bool = True,
-        triplets: bool = False) -> dict:
-    """Run ICR on one mesh file ``repeats`` times and write its outputs; returns the summary."""
+        triplets: bool = False, max_opening: float | None = None) -> dict:
+    """Run ICR on one mesh file ``repeats`` times and write its outputs; returns the summary.
+
+    ``max_opening``: the hand's opening (mesh units; None: no limit), see :func:`.engine.run_icr`.
+    """
     from ..mesh.io import load_mesh
     from ..outputs import check_folder
     from .elements import from_mesh
@@ -53,8 +60,9 @@ def run(mesh: str, theta: float, backend: str = "cpu", threads: int | None = Non
     from .outputs import write_icr_outputs
 
     from ..geometry.force_closure import cos2_of
-    from .engine import BACKENDS
+    from .engine import BACKENDS, check_max_opening
 
+    max_opening = check_max_opening(max_opening, "--max-opening")
     if repeats < 1:
         raise UserError(f"--repeats must be at least 1, got {repeats}")
     if backend not in BACKENDS:
@@ -75,7 +83,7 @@ def run(mesh: str, theta: float, backend: str = "cpu", threads: int | None = Non
     for r in range(repeats):
         log.info("%s: ICR at theta=%g with %s (run %d of %d)", mesh, theta, backend, r + 1, repeats)
         results.append(run_icr(elements, theta, backend=backend, threads=threads,
-                               triplets=triplets and r == 0))
+                               triplets=triplets and r == 0, max_opening=max_opening))
     first = results[0]
     runs = [dict(res.timing_s) for res in results]
     reference = _comparable(first.summary(elements))
@@ -105,7 +113,7 @@ def _track(summary: dict, out) -> None:
     from ..tracking import stage_run
 
     params = {k: summary[k] for k in ("mesh", "n_triangles", "theta_deg", "backend", "threads",
-                                      "repeats")}
+                                      "repeats", "max_opening")}
     metrics = {f"time_{k}_s": v for k, v in summary["timing_s"].items()}
     metrics["peak_rss_mb"] = summary["peak_rss_mb"]
     metrics["levels"] = len(summary["levels"])
@@ -140,7 +148,7 @@ def run_stage(overrides: list[str], meshes: str = "results/meshes",
         log.info("job %d of %d: %s theta=%s %s", k, len(jobs), obj, theta, variant)
         folder = Path(out) / obj / f"theta{icfg.theta_label(theta)}" / variant
         summaries.append(run(str(Path(meshes) / f"{obj}.ply"), float(theta), backend, threads,
-                             str(folder), repeats))
+                             str(folder), repeats, max_opening=icr.get("max_opening")))
     return summaries
 
 
@@ -151,7 +159,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     args = build_parser().parse_args(argv)
     run(args.mesh, args.theta, backend=args.backend, threads=args.threads, out=args.out,
-        repeats=args.repeats, track=not args.no_track, triplets=args.triplets)
+        repeats=args.repeats, track=not args.no_track, triplets=args.triplets,
+        max_opening=args.max_opening)
     return 0
 
 

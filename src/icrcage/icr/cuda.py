@@ -57,7 +57,7 @@ SOURCES = {
 #: ``P`` device pointer, ``q`` long long, ``d`` double. tests/test_icr_cuda.py checks them against
 #: the ``.cu`` signatures.
 KERNELS = {
-    "s0_words": "PPPqqdP",          # points, normals, degenerate, n, w, cos2, out
+    "s0_words": "PPPPqqqddP",       # points, normals, centres, degenerate, n, w, opening, cos2, max2, out
     "init_identity": "qqP",         # n, w, balls
     "init_rows": "qPPPPP",          # n, size_h, size_next, row_count, row_best, element_key
     "reset_stats": "P",             # stats
@@ -432,18 +432,21 @@ def check_threads(threads) -> int:
 # the run
 
 
-def run(el, theta_deg, cos2, threads, limit, found=None):
+def run(el, theta_deg, cos2, threads, limit, found=None, max2=math.inf):
     """Engine entry point (same contract as ``engine._run_cpu``): on this process's device."""
     dev = device()
     with dev:
-        return run_on(dev, el, cos2, limit, found)
+        return run_on(dev, el, cos2, limit, found, max2)
 
 
-def run_on(dev: Device, el, cos2: float, limit, found: list | None = None):
+def run_on(dev: Device, el, cos2: float, limit, found: list | None = None, max2: float = math.inf):
     """The whole ICR on ``dev``.
 
     ``found``, when a list, receives each level's ICRs as arrays (i, j), i < j, as the engine's
     ``triplets`` option asks: that copies the level's pair matrix to the host, once per level.
+    ``max2``: the hand's opening squared (``inf``: no limit); with one, the element centres are
+    uploaded too (the host's :attr:`Elements.centres`, so that every back-end tests the same
+    numbers).
 
     Returns
     -------
@@ -476,6 +479,9 @@ def run_on(dev: Device, el, cos2: float, limit, found: list | None = None):
     try:
         points = upload(el.points.astype(np.float64, copy=False))
         normals = upload(el.normals.astype(np.float64, copy=False))
+        opening = not math.isinf(max2)
+        # without an opening the kernel never reads the centres: any buffer will do
+        centres = upload(el.centres) if opening else points
         degenerate = upload(el.degenerate.astype(np.uint8))
         adj_ptr = upload(el.indptr.astype(np.int64, copy=False))
         adj_idx = upload(el.indices.astype(np.int64, copy=False))
@@ -486,7 +492,8 @@ def run_on(dev: Device, el, cos2: float, limit, found: list | None = None):
         stats_d = alloc(8 * 8)
         words = rows * w
 
-        dev.launch("s0_words", words, points, normals, degenerate, n, w, float(cos2), pairs)
+        dev.launch("s0_words", words, points, normals, centres, degenerate, n, w, int(opening),
+                   float(cos2), float(max2) if opening else 0.0, pairs)
         dev.synchronize()
         t_s0 = time.perf_counter() - t0
 

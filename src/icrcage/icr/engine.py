@@ -22,6 +22,12 @@ Results are reported in the caller's element numbering. The best ICR maximises
 ``Q(N1, N2) = (N1 + N2)(alpha - |N1 - N2| / (N1 + N2))`` with alpha = 4/3; ties go to the lowest h,
 then i, then j. Q is compared as the exact integer ``3 Q = 4 (N1 + N2) - 3 |N1 - N2|``.
 
+The hand's opening (thesis §3.2.6, future work): with ``max_opening = D`` a pair of elements whose
+centres (:attr:`Elements.centres`: triangle centroids, contact points) lie farther apart than D
+never enters S^0, so no ICR holds it: a two-finger hand that opens at most D cannot take it. Every
+back-end applies the same test, ``sum_c (c_i - c_j)^2 > D^2`` in float64
+(:func:`._kernels.centre_distance2`); ``None`` (the default) is no limit.
+
 Termination: a level with no ICR ends the run (Appendix C). So does the fixpoint reached on meshes with
 small components, where every paired element's ball has stopped growing: every later level would
 repeat the last one. The result then says ``saturated = True``.
@@ -80,6 +86,7 @@ class ICRResult:
     degenerate: int = 0
     peak_rss_mb: float = 0.0
     triplets: dict | None = None
+    max_opening: float | None = None
 
     def summary(self, elements: Elements) -> dict:
         """The ``summary.json`` layout: the run's figures plus the grasp (the two region centres)."""
@@ -100,6 +107,7 @@ class ICRResult:
             "timing_s": self.timing_s,
             "peak_rss_mb": self.peak_rss_mb,
             "degenerate_triangles": self.degenerate,
+            "max_opening": self.max_opening,
         }
 
 
@@ -122,6 +130,27 @@ def _pick_best(levels: list) -> dict | None:
     return best
 
 
+def check_max_opening(value, name: str = "max_opening") -> float | None:
+    """The hand's opening as a float, or None (no limit); UserError unless None or a number > 0.
+
+    ``inf`` is accepted and means no limit as well.
+    """
+    if value is None:
+        return None
+    reason = "must be a number > 0 (mesh units), or null for no limit"
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise UserError(f"{name}={value!r}: {reason}")
+    value = float(value)
+    if not value > 0:
+        raise UserError(f"{name}={value!r}: {reason}")
+    return None if math.isinf(value) else value
+
+
+def opening_limit2(max_opening: float | None) -> float:
+    """D^2 of the opening test (``inf`` without a limit): the value every back-end compares to."""
+    return math.inf if max_opening is None else float(max_opening) * float(max_opening)
+
+
 def _check_threads(threads):
     from . import _kernels
 
@@ -140,7 +169,8 @@ def _check_threads(threads):
 
 
 def run_icr(elements: Elements, theta_deg: float, backend: str = "cpu", threads: int | None = None,
-            max_levels: int | None = None, triplets: bool = False) -> ICRResult:
+            max_levels: int | None = None, triplets: bool = False,
+            max_opening: float | None = None) -> ICRResult:
     """Run the iterative ICR algorithm on contact elements.
 
     Parameters
@@ -159,6 +189,9 @@ def run_icr(elements: Elements, theta_deg: float, backend: str = "cpu", threads:
     triplets : bool
       Also return every ICR as a triplet (h, i, j), i < j, in ``result.triplets`` (arrays ``h``,
       ``i``, ``j``, sorted by h, i, j). The list can be huge: tens of millions on a sphere.
+    max_opening : float, optional
+      The hand's opening D (the elements' units): pairs whose centres lie farther apart never
+      enter S^0. None (default): no limit.
 
     Returns
     -------
@@ -170,6 +203,7 @@ def run_icr(elements: Elements, theta_deg: float, backend: str = "cpu", threads:
         cos2 = cos2_of(theta_deg)
     except ValueError as exc:
         raise UserError(str(exc)) from None
+    max_opening = check_max_opening(max_opening)
     if backend in ("cuda", "auto"):
         from . import cuda
 
@@ -188,7 +222,7 @@ def run_icr(elements: Elements, theta_deg: float, backend: str = "cpu", threads:
     t_start = time.perf_counter()
     found = [] if triplets else None
     levels, element_key, saturated, t_s0 = run(elements, float(theta_deg), cos2, threads, limit,
-                                               found)
+                                               found, max2=opening_limit2(max_opening))
     total = time.perf_counter() - t_start
     element_q = np.where(element_key >= 0, element_key / 3.0, 0.0)
     return ICRResult(
@@ -196,7 +230,7 @@ def run_icr(elements: Elements, theta_deg: float, backend: str = "cpu", threads:
         best=_pick_best(levels), element_q=element_q, saturated=bool(saturated),
         timing_s={"s0": t_s0, "expand": total - t_s0, "total": total},
         degenerate=int(elements.degenerate.sum()), peak_rss_mb=_peak_rss_mb(),
-        triplets=None if found is None else _stack_triplets(found),
+        triplets=None if found is None else _stack_triplets(found), max_opening=max_opening,
     )
 
 
@@ -231,12 +265,15 @@ def _log_level(h, count, key):
     log.info("level h=%d: %d ICR pairs, best Q %.2f", h, count, key / 3.0)
 
 
-def _run_reference(el: Elements, theta_deg, cos2, threads, limit, found=None):
+def _run_reference(el: Elements, theta_deg, cos2, threads, limit, found=None, max2=math.inf):
     from . import _kernels as k
 
     t0 = time.perf_counter()
     n = el.n
-    s = k.s0_reference(el.points, el.normals, el.degenerate, cos2)
+    if math.isinf(max2):
+        s = k.s0_reference(el.points, el.normals, el.degenerate, cos2)
+    else:
+        s = k.s0_reference_within(el.points, el.normals, el.degenerate, cos2, el.centres, max2)
     t_s0 = time.perf_counter() - t0
     w = s.shape[1]
     ids = np.arange(n, dtype=np.int64)
@@ -374,7 +411,7 @@ def _reject_bounds(half, theta):
 PRUNE_MARGIN = 1e-6
 
 
-def stable_pairs_cpu(points, normals, degenerate, theta_deg, cos2, threads):
+def stable_pairs_cpu(points, normals, degenerate, theta_deg, cos2, threads, max2=math.inf):
     """S^0 of the ``cpu`` back-end, in the order the elements are given.
 
     Parameters
@@ -386,6 +423,8 @@ def stable_pairs_cpu(points, normals, degenerate, theta_deg, cos2, threads):
     theta_deg, cos2 : float
       Friction-cone half-angle (degrees) and cos^2 of it.
     threads : int
+    max2 : float
+      The hand's opening squared (:func:`opening_limit2`; ``inf``: no limit).
 
     Returns
     -------
@@ -420,8 +459,8 @@ def stable_pairs_cpu(points, normals, degenerate, theta_deg, cos2, threads):
     k.s0_upper_pruned(points, normals, degenerate, centres, radii, cos2, b_centre, b_radius,
                       b_axis, b_cos_pair, b_cos_dir, b_sin_dir, g_centre, g_radius, g_axis,
                       g_cos_pair, g_cos_dir, g_sin_dir, g_cos_acc, g_sin_acc, math.cos(theta),
-                      math.sin(theta), math.cos(theta_acc), math.sin(theta_acc), cos_pair, upper,
-                      s_mask, threads)
+                      math.sin(theta), math.cos(theta_acc), math.sin(theta_acc), cos_pair,
+                      not math.isinf(max2), math.sqrt(max2), max2, upper, s_mask, threads)
     # S^0 = U | U^T; the masks stay valid (supersets), the first erosion makes them exact.
     pairs = np.zeros((n, w), np.uint64)
     k.transpose_bits(upper, s_mask, pairs, mask, threads)
@@ -429,7 +468,7 @@ def stable_pairs_cpu(points, normals, degenerate, theta_deg, cos2, threads):
     return pairs, mask, upper, s_mask
 
 
-def _run_cpu(el: Elements, theta_deg, cos2, threads, limit, found=None):
+def _run_cpu(el: Elements, theta_deg, cos2, threads, limit, found=None, max2=math.inf):
     from . import _kernels as k
 
     t0 = time.perf_counter()
@@ -438,7 +477,7 @@ def _run_cpu(el: Elements, theta_deg, cos2, threads, limit, found=None):
     order = locality_order(el.centres, el.normals)
     points, normals, degenerate, adj_ptr, adj_idx = _permuted(el, order)
     pairs, mask, scratch, s_mask = stable_pairs_cpu(points, normals, degenerate, theta_deg, cos2,
-                                                    threads)
+                                                    threads, max2)
     t_s0 = time.perf_counter() - t0
 
     element_key = np.full(n, -1, np.int64)

@@ -54,7 +54,8 @@ def write_icr_outputs(result: ICRResult, elements: Elements, vertices: np.ndarra
     summary.update(extra or {})
     b = result.best
     if b is not None:
-        masks = icr_regions(elements, result.theta_deg, b["h"], b["i"], b["j"])
+        masks = icr_regions(elements, result.theta_deg, b["h"], b["i"], b["j"],
+                            result.max_opening)
         comment = f"best ICR h={b['h']} i={b['i']} j={b['j']} theta={result.theta_deg}"
     else:
         masks = {name: np.zeros(elements.n, bool) for name in ("region_1", "region_2",

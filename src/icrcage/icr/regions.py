@@ -34,28 +34,35 @@ def adjacency_ball(elements: Elements, centre: int, h: int) -> np.ndarray:
     return ball
 
 
-def stable_set(elements: Elements, region: np.ndarray, theta_deg: float) -> np.ndarray:
+def stable_set(elements: Elements, region: np.ndarray, theta_deg: float,
+               max_opening: float | None = None) -> np.ndarray:
     """Elements that form an ICR with every element of ``region`` (the intersection of S^0 rows).
 
     Parameters
     ----------
     region : (n,) bool
     theta_deg : float
+    max_opening : float, optional
+      The hand's opening (see :func:`icrcage.icr.run_icr`); None: no limit.
 
     Returns
     -------
     stable : (n,) bool
     """
     from . import _kernels
+    from .engine import check_max_opening, opening_limit2
 
     rows = np.flatnonzero(region).astype(np.int64)
+    max2 = opening_limit2(check_max_opening(max_opening))
     s0 = _kernels.s0_rows(elements.points, elements.normals, elements.degenerate, rows,
-                          cos2_of(theta_deg))
+                          cos2_of(theta_deg), elements.centres, max2)
     return s0.all(axis=0)
 
 
-def icr_regions(elements: Elements, theta_deg: float, h: int, i: int, j: int) -> dict:
-    """The two regions of the ICR (i, j, h) and their stable sets, as (n,) bool masks.
+def icr_regions(elements: Elements, theta_deg: float, h: int, i: int, j: int,
+                max_opening: float | None = None) -> dict:
+    """The two regions of the ICR (i, j, h) and their stable sets, as (n,) bool masks
+    (``max_opening``: the hand's opening the run had, None for none).
 
     Returns
     -------
@@ -68,6 +75,6 @@ def icr_regions(elements: Elements, theta_deg: float, h: int, i: int, j: int) ->
     return {
         "region_1": region_1,
         "region_2": region_2,
-        "stable_1": stable_set(elements, region_1, theta_deg),
-        "stable_2": stable_set(elements, region_2, theta_deg),
+        "stable_1": stable_set(elements, region_1, theta_deg, max_opening),
+        "stable_2": stable_set(elements, region_2, theta_deg, max_opening),
     }

@@ -22,6 +22,12 @@
 //
 // The host emulation (icrcage.icr.cuda_emulator) compiles this very file with g++ and
 // -ffp-contract=off, and the CPU test suite compares its output with the numba kernels.
+//
+// THE HAND'S OPENING (icr.max_opening = D). With `opening` non-zero, a pair whose centres lie
+// farther apart than D never enters S^0: d2 = 0; for c: dc = ca[c] - cb[c]; d2 += dc * dc, and the
+// pair is dropped iff d2 > max2 (= D * D, computed on the host) -- the expression of
+// icrcage.icr._kernels.centre_distance2, without FMA. The centres are the host's (numpy) element
+// centroids, uploaded, so that every back-end compares the same numbers.
 
 #ifndef ICR_K
 #define ICR_K 3
@@ -66,9 +72,10 @@ static __device__ __forceinline__ bool fc_elements(const double (&pa)[ICR_K][ICR
 // (broadcast loads), and a's own extreme points stay in registers.
 extern "C" __global__ void s0_words(const double *__restrict__ points,
                                     const double *__restrict__ normals,
+                                    const double *__restrict__ centres,
                                     const unsigned char *__restrict__ degenerate,
-                                    long long n, long long w, double cos2,
-                                    unsigned long long *__restrict__ out)
+                                    long long n, long long w, long long opening, double cos2,
+                                    double max2, unsigned long long *__restrict__ out)
 {
     const long long rows = 64 * w;
     const long long total = rows * w;
@@ -93,6 +100,15 @@ extern "C" __global__ void s0_words(const double *__restrict__ points,
                     break;
                 if (b == a || degenerate[b])
                     continue;
+                if (opening) {
+                    double d2 = 0.0;
+                    for (int c = 0; c < ICR_D; ++c) {
+                        double dc = __dsub_rn(centres[a * ICR_D + c], centres[b * ICR_D + c]);
+                        d2 = __dadd_rn(d2, __dmul_rn(dc, dc));
+                    }
+                    if (d2 > max2)
+                        continue;
+                }
                 if (fc_elements(pa, na, points, normals, b, cos2))
                     word |= 1ull << t;
             }
