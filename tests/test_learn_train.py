@@ -8,6 +8,7 @@ import torch
 
 from icrcage.errors import UserError
 from icrcage.learn import cv, datasets
+from icrcage.learn.networks import STRUCTURES
 from icrcage.learn.train import GraspQualityRegressor, TrainSettings
 
 torch.set_num_threads(1)
@@ -163,3 +164,75 @@ def test_feature_selection_leaves_out_columns_with_nan():
     rows, _ = datasets.dataset_rows(t, datasets.Dataset("D_S", ("D_S",)))  # rows 0, 1: f_pc NaN on 1
     assert datasets.select_features(t, rows, "D_S") == (["f_fc", "f_lm"], ["f_pc"])
     assert datasets.select_features(t, np.array([0, 2, 3]), "x") == (["f_fc", "f_lm", "f_pc"], [])
+
+
+# ---- defaults, dtype, reproducibility --------------------------------------------------------
+
+
+def test_defaults_are_read_from_the_yaml(tmp_path, monkeypatch):
+    """config/learn/default.yaml is the one source: TrainSettings() and stage.merged({}) are its
+    values, and an edited file changes them (the YAML said float32 while TrainSettings said float64)."""
+    import shutil
+    from dataclasses import asdict
+
+    import yaml
+
+    from icrcage.config import config_dir
+    from icrcage.learn import stage
+
+    data = yaml.safe_load((config_dir() / "learn" / "default.yaml").read_text())
+    assert asdict(TrainSettings()) == data["train"] and data["train"]["dtype"] == "float32"
+    assert stage.merged({}) == data
+    assert data["structures"] == list(STRUCTURES)
+    tree = tmp_path / "config"
+    shutil.copytree(config_dir(), tree)
+    path = tree / "learn" / "default.yaml"
+    path.write_text(path.read_text().replace("dtype: float32", "dtype: float64"))
+    monkeypatch.setenv("ICRCAGE_CONFIG_DIR", str(tree))
+    assert TrainSettings().dtype == "float64" and stage.merged({})["train"]["dtype"] == "float64"
+    path.unlink()
+    with pytest.raises(UserError, match="default.yaml: missing"):
+        TrainSettings()
+
+
+def test_the_default_fit_is_float32_and_stops_only_on_a_stall():
+    """The workflow's path: float32 weights; L-BFGS stops before its iterations only when nothing
+    changes at float32's resolution (here a constant target, fitted exactly)."""
+    from icrcage.learn.train import lbfgs_tolerances
+
+    X, y = synthetic(n=150)
+    m = GraspQualityRegressor("N_t3", TrainSettings(**FAST), random_state=3).fit(X, y)
+    assert m.params_.dtype == torch.float32 and m.n_iter_ == 40
+    for dtype in (torch.float32, torch.float64):
+        assert lbfgs_tolerances(dtype) == (torch.finfo(dtype).tiny, torch.finfo(dtype).tiny)
+    flat = GraspQualityRegressor("N_t1", TrainSettings(**FAST), random_state=0).fit(
+        X, np.full(len(X), 0.5))
+    assert flat.n_iter_ < 40 and flat.loss_curve_[-1] < 1e-6
+
+
+FIT_SCRIPT = """
+import sys, numpy as np, torch
+torch.set_num_threads(1)
+from icrcage.learn.train import GraspQualityRegressor, TrainSettings
+rng = np.random.default_rng(0)
+X = rng.uniform(0, 1, (300, 3))
+y = 0.5 + 0.4 * np.sin(2.5 * X[:, 0]) * X[:, 1] - 0.2 * X[:, 2] ** 2
+m = GraspQualityRegressor("N_t5d", TrainSettings(**{fast}), random_state=7).fit(X, y)
+sys.stdout.buffer.write(m.params_.numpy().tobytes())
+"""
+
+
+def test_two_fits_give_identical_weights():
+    """With one torch thread (learn.threads: 1, as every job sets it), the same seed gives the same
+    weights bit for bit: twice in this process and once in a fresh one."""
+    import subprocess
+    import sys
+
+    X, y = synthetic()
+    a = GraspQualityRegressor("N_t5d", TrainSettings(**FAST), random_state=7).fit(X, y)
+    b = GraspQualityRegressor("N_t5d", TrainSettings(**FAST), random_state=7).fit(X, y)
+    assert torch.equal(a.params_, b.params_) and a.loss_curve_ == b.loss_curve_
+    res = subprocess.run([sys.executable, "-c", FIT_SCRIPT.format(fast=FAST)],
+                         capture_output=True, timeout=120)
+    assert res.returncode == 0, res.stderr.decode()[-2000:]
+    assert res.stdout == a.params_.numpy().tobytes()

@@ -1,7 +1,9 @@
 # Learning grasp quality (thesis 4.5): icrcage.learn, `icrcage learn <step> [--args] key=value ...`.
 # Reads features.out_dir/features.parquet and features.objects_dir/<object>.json; writes under
 # out_dir (CV results, models, predictions), tables_dir (Tables 6, 7, 11, comparisons) and
-# figures_dir (Figures 17, 18, best grasps). Mirrors icrcage.learn.stage.DEFAULTS; see docs/learn.md.
+# figures_dir (Figures 17, 18, best grasps). The one source of the section's defaults: the Python API
+# (icrcage.learn.stage.merged, TrainSettings) reads what a caller leaves out from here (icrcage.learn.defaults);
+# see docs/learn.md.
 enabled: true
 structures: [N_t1, N_t3, N_t5, N_t11, N_t5d, N_t10d, N_t20d,    # Table 6, on D_S
              N_m1, N_m3, N_m5, N_m11, N_m5d, N_m10d, N_m20d]
@@ -21,7 +23,7 @@ train:
   fitness_rows: 2048        # training rows drawn once per fit to rank the population
   iterations: 250           # L-BFGS iterations, full batch (thesis: 250 quasi-Newton iterations)
   history_size: 50          # L-BFGS memory
-  dtype: float32
+  dtype: float32            # float32 | float64 of weights and inputs; L-BFGS stops early only on an exact stall
 ablation:
   enabled: true             # Table 11: the best structure with one feature removed at a time
   features: null            # null: the eight thesis features, and f_pc when the cage stage runs

@@ -33,44 +33,22 @@ import numpy as np
 from icrcage.errors import UserError
 
 from . import datasets as ds
-from .networks import STRUCTURES, structure
+from .defaults import learn_defaults
+from .networks import structure
 from .train import TrainSettings
 
 log = logging.getLogger("icrcage.learn")
 
-#: The section's defaults (config/learn/default.yaml mirrors them).
-DEFAULTS: dict = {
-    "enabled": True,
-    "structures": list(STRUCTURES),
-    "best": "N_t20d",
-    "datasets": None,
-    "combinations": True,
-    "folds": 10,
-    "seed": 0,
-    "threads": 1,
-    "train": {
-        "generations": 50, "population": 32, "elite": 2, "tournament": 3, "mutation_rate": None,
-        "mutation_std": 0.1, "fitness_rows": 2048, "iterations": 250, "history_size": 50,
-        "dtype": "float32",
-    },
-    "ablation": {"enabled": True, "features": None},
-    "predict": {"fallback": True},
-    "best_grasps": {"k": 20},
-    "compare": {"datasets": None},
-    "out_dir": "results/learn",
-    "tables_dir": "results/tables",
-    "figures_dir": "results/figures",
-    "figures": {"enabled": True, "dpi": 100},
-}
 #: the partial-cage feature, ablated when the cage stage runs
 PARTIAL_CAGE = "f_pc"
 
 
 def merged(section: dict | None) -> dict:
-    """``section`` over :data:`DEFAULTS` (nested mappings merged key by key)."""
+    """``section`` over the defaults of config/learn/default.yaml (nested mappings merged key by
+    key; :func:`.defaults.learn_defaults`, the one source of the section's defaults)."""
     from icrcage.config import merge_defaults
 
-    return merge_defaults(DEFAULTS, section)
+    return merge_defaults(learn_defaults(), section)
 
 
 def _int(section, key, low):
