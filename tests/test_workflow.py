@@ -29,10 +29,12 @@ WORKFLOW_FILES = ("Snakefile", "config", "workflow", "profiles")
 #: with f_pc when the cage stage runs); the quick experiment's two structures and one ablation;
 #: predict, tables and figures once (D_S only)
 _CAGE_ON = bool(config.compose([], config_dir=REPO / "config")["cage"].get("enabled", False))
+#: ... and the survey's plan and rater tables, which read the D_S network's predictions
+SURVEY_JOBS = {"survey_plan": 1, "survey_tables": 1}
 LEARN_PAPER = {"learn_cv": 14, "learn_ablation": 8 + _CAGE_ON, "learn_predict": 1,
-               "learn_tables": 1, "learn_figures": 1}
+               "learn_tables": 1, "learn_figures": 1, **SURVEY_JOBS}
 LEARN_QUICK = {"learn_cv": 2, "learn_ablation": 1, "learn_predict": 1, "learn_tables": 1,
-               "learn_figures": 1}
+               "learn_figures": 1, **SURVEY_JOBS}
 
 
 def _env() -> dict[str, str]:
@@ -283,7 +285,8 @@ def test_quick_mlflow_runs(quick_run):
         stages[r.data.tags.get("icrcage.stage")] = stages.get(r.data.tags.get("icrcage.stage"), 0) + 1
         assert c.list_artifacts(r.info.run_id), f"{r.info.run_name}: no artifacts"
     assert stages == {"mesh": 3, "icr": 18, "tables": 1, "figures": 3, "features": 1,
-                      "cage": 4, "learn": sum(LEARN_QUICK.values())}, stages
+                      "cage": 4, "learn": sum(LEARN_QUICK.values()) - sum(SURVEY_JOBS.values()),
+                      "survey": sum(SURVEY_JOBS.values())}, stages
     # learning: one run per CV fold (3) of each cv/ablation job, nested under that job's run
     learn_cv = {r.info.run_id for r in children if r.data.tags.get("icrcage.learn.step")
                 in ("cv", "ablation")}

@@ -202,6 +202,7 @@ def run_plan(section: dict, features: dict, table_path, predictions_path=None, o
         buf = io.BytesIO()
         plan.to_parquet(buf, index=False)
         atomic_write(out, buf.getvalue())
+        run.log_artifact(out, "survey")
         counts = plan.groupby("group").size().to_dict()
         run.log_metrics({"grasps": len(plan), "objects": int(plan["object"].nunique()),
                          **{f"group.{k}": int(v) for k, v in counts.items()}})

@@ -161,15 +161,29 @@ ALPHA_COLUMNS = ["raters", "grasps_rated_twice_or_more", "alpha_ordinal", "alpha
 
 def run_tables(survey: dict, features: dict, table_path, predictions_path,
                tracking: dict | None = None) -> list[Path]:
-    """Write the survey tables and Figure 17 of the raters (see the module docstring)."""
+    """Write the survey tables and Figure 17 of the raters (see the module docstring); one MLflow
+    stage run (``icrcage.stage=survey``) with the files as artifacts."""
+    from icrcage.tracking import stage_run
+
+    s = check_section(survey)
+    with stage_run("survey", params=s, tracking=tracking, run_name="survey tables",
+                   tags={"icrcage.survey.step": "tables"}) as run:
+        written, metrics = write_tables(s, table_path, predictions_path)
+        run.log_metrics(metrics)
+        for p in written:
+            run.log_artifact(p, "tables" if p.suffix in (".csv", ".md") else "figures")
+    return written
+
+
+def write_tables(s: dict, table_path, predictions_path) -> tuple[list[Path], dict]:
+    """The files of :func:`run_tables` for the section ``s``; returns them and metrics."""
     import pandas as pd
 
     from icrcage.grasp2d.labels import read_label_files
     from icrcage.learn.compare import class_histogram_figure, compare_sources, write_comparison
     from icrcage.learn.stage import read_table, write_table
-    from icrcage.tracking import stage_run
 
-    s = check_section(survey)
+    s = check_section(s)
     out, files = Path(s["tables_dir"]), rater_files(s["raters"])
     titles = {"survey_raters": "Survey raters: labels, consistency on duplicates, agreement with "
                                f"P_{s['predictions']}",
@@ -182,7 +196,7 @@ def run_tables(survey: dict, features: dict, table_path, predictions_path,
         for stem in SUMMARY_TABLES:
             written += _write_note(out, stem, titles[stem], columns[stem], NO_RATERS)
         log.info("survey tables: %s", NO_RATERS)
-        return written
+        return written, {"raters": 0}
     table = read_table(table_path)
     labels = read_label_files(files, n_contacts(table))
     matrix = label_matrix(labels)
@@ -193,61 +207,57 @@ def run_tables(survey: dict, features: dict, table_path, predictions_path,
     pred = pd.read_parquet(predictions_path, columns=["object", "i", "j", "prediction"])
     pred = pred.set_index(["object", "i", "j"])["prediction"]
     predicted = pred.reindex(matrix.index).to_numpy(dtype=np.float64)
-    with stage_run("survey", params=s, tracking=tracking, run_name="survey tables",
-                   tags={"icrcage.survey.step": "tables"}) as run:
-        written, raters, pairs = [], [], []
-        for name, path in zip(matrix.columns, files):
-            col = matrix[name].to_numpy(dtype=np.float64)
-            res = compare_sources(col, predicted, name, pname)
-            written += write_comparison(res, out, f"survey_compare_{name}_vs_{pname}",
-                                        title=f"{name} (rows) vs the {pname} network (columns): "
-                                              f"{res['n']} grasps (Tables 8-10)")
-            raters.append({"rater": name, "grasps": int(np.isfinite(col).sum()),
-                           "mean_label": float(np.nanmean(col)), **consistency(duplicates_file(path)),
-                           "vs_P_n": res["n"], "vs_P_accuracy": res["accuracy"],
-                           "vs_P_macro_f1": res["macro_f1"], "vs_P_rmse": res["rmse"]})
-        for a, b in itertools.combinations(matrix.columns, 2):
-            va, vb = matrix[a].to_numpy(dtype=np.float64), matrix[b].to_numpy(dtype=np.float64)
-            stem = f"survey_compare_{a}_vs_{b}"
-            if not (np.isfinite(va) & np.isfinite(vb)).any():
-                written += _write_note(out, stem, f"{a} vs {b}", [], "No common labelled grasps.")
-                pairs.append({"rater_a": a, "rater_b": b, "n": 0})
-                continue
-            res = compare_sources(va, vb, a, b)
-            written += write_comparison(res, out, stem, title=f"{a} (rows) vs {b} (columns): "
-                                        f"{res['n']} common grasps (Tables 3-5)")
-            pairs.append({"rater_a": a, "rater_b": b, "n": res["n"], "accuracy": res["accuracy"],
-                          "macro_f1": res["macro_f1"],
-                          "rmse_class_values": res["rmse_class_values"], "rmse": res["rmse"]})
-        alpha = alpha_row(matrix)
-        written += write_table(pd.DataFrame(raters, columns=RATER_COLUMNS), out, "survey_raters",
-                               titles["survey_raters"],
-                               ["consistency_rmse: RMSE between the answers a rater gave one grasp "
-                                "that the plan showed twice (the thesis: 0.0693, 0.0981, 0.1059 for "
-                                "D_a, D_b, D_c); identical_share: repeats answered identically.",
-                                f"vs_P_*: the rater's labels (reference) against the predictions of "
-                                f"the network trained on {s['predictions']}, five classes."])
-        written += write_table(pd.DataFrame(pairs, columns=PAIR_COLUMNS), out, "survey_agreement",
-                               titles["survey_agreement"],
-                               ["Five classes of thesis Figure 17; macro_f1 = the thesis's Avg. F1; "
-                                "rmse_class_values = its RMSE (Table 3: 0.2193, Table 4: 0.1917, "
-                                "Table 5: 0.1879)."])
-        written += write_table(pd.DataFrame([alpha], columns=ALPHA_COLUMNS), out, "survey_alpha",
-                               titles["survey_alpha"],
-                               ["Krippendorff's alpha (krippendorff package) over every grasp that "
-                                "at least two raters labelled; 1 = perfect agreement, 0 = chance.",
-                                "unanimous_class, negative_and_positive: on the grasps every rater "
-                                "labelled (the thesis, three raters on 1,300 grasps: 540 and 137)."])
-        shown = {name: matrix[name].to_numpy(dtype=np.float64) for name in matrix.columns}
-        shown[pname] = predicted
-        written.append(class_histogram_figure(
-            shown, Path(s["figures_dir"]) / "fig17_survey_classes.png", dpi=s["dpi"],
-            title=f"Survey grasps per quality class: the raters and the {pname} network "
-                  "(thesis Figure 17; numbers: counts)"))
-        run.log_metrics({"raters": len(files), "alpha_ordinal": alpha["alpha_ordinal"],
-                         **{f"{r['rater']}.consistency_rmse": r["consistency_rmse"] for r in raters}})
-        for p in written:
-            run.log_artifact(p, "tables" if p.suffix in (".csv", ".md") else "figures")
-        log.info("survey tables: %d raters, alpha (ordinal) %.4f -> %s", len(files),
-                 alpha["alpha_ordinal"], out)
-    return written
+    written, raters, pairs = [], [], []
+    for name, path in zip(matrix.columns, files):
+        col = matrix[name].to_numpy(dtype=np.float64)
+        res = compare_sources(col, predicted, name, pname)
+        written += write_comparison(res, out, f"survey_compare_{name}_vs_{pname}",
+                                    title=f"{name} (rows) vs the {pname} network (columns): "
+                                          f"{res['n']} grasps (Tables 8-10)")
+        raters.append({"rater": name, "grasps": int(np.isfinite(col).sum()),
+                       "mean_label": float(np.nanmean(col)), **consistency(duplicates_file(path)),
+                       "vs_P_n": res["n"], "vs_P_accuracy": res["accuracy"],
+                       "vs_P_macro_f1": res["macro_f1"], "vs_P_rmse": res["rmse"]})
+    for a, b in itertools.combinations(matrix.columns, 2):
+        va, vb = matrix[a].to_numpy(dtype=np.float64), matrix[b].to_numpy(dtype=np.float64)
+        stem = f"survey_compare_{a}_vs_{b}"
+        if not (np.isfinite(va) & np.isfinite(vb)).any():
+            written += _write_note(out, stem, f"{a} vs {b}", [], "No common labelled grasps.")
+            pairs.append({"rater_a": a, "rater_b": b, "n": 0})
+            continue
+        res = compare_sources(va, vb, a, b)
+        written += write_comparison(res, out, stem, title=f"{a} (rows) vs {b} (columns): "
+                                    f"{res['n']} common grasps (Tables 3-5)")
+        pairs.append({"rater_a": a, "rater_b": b, "n": res["n"], "accuracy": res["accuracy"],
+                      "macro_f1": res["macro_f1"],
+                      "rmse_class_values": res["rmse_class_values"], "rmse": res["rmse"]})
+    alpha = alpha_row(matrix)
+    written += write_table(pd.DataFrame(raters, columns=RATER_COLUMNS), out, "survey_raters",
+                           titles["survey_raters"],
+                           ["consistency_rmse: RMSE between the answers a rater gave one grasp "
+                            "that the plan showed twice (the thesis: 0.0693, 0.0981, 0.1059 for "
+                            "D_a, D_b, D_c); identical_share: repeats answered identically.",
+                            f"vs_P_*: the rater's labels (reference) against the predictions of "
+                            f"the network trained on {s['predictions']}, five classes."])
+    written += write_table(pd.DataFrame(pairs, columns=PAIR_COLUMNS), out, "survey_agreement",
+                           titles["survey_agreement"],
+                           ["Five classes of thesis Figure 17; macro_f1 = the thesis's Avg. F1; "
+                            "rmse_class_values = its RMSE (Table 3: 0.2193, Table 4: 0.1917, "
+                            "Table 5: 0.1879)."])
+    written += write_table(pd.DataFrame([alpha], columns=ALPHA_COLUMNS), out, "survey_alpha",
+                           titles["survey_alpha"],
+                           ["Krippendorff's alpha (krippendorff package) over every grasp that "
+                            "at least two raters labelled; 1 = perfect agreement, 0 = chance.",
+                            "unanimous_class, negative_and_positive: on the grasps every rater "
+                            "labelled (the thesis, three raters on 1,300 grasps: 540 and 137)."])
+    shown = {name: matrix[name].to_numpy(dtype=np.float64) for name in matrix.columns}
+    shown[pname] = predicted
+    written.append(class_histogram_figure(
+        shown, Path(s["figures_dir"]) / "fig17_survey_classes.png", dpi=s["dpi"],
+        title=f"Survey grasps per quality class: the raters and the {pname} network "
+              "(thesis Figure 17; numbers: counts)"))
+    metrics = {"raters": len(files), "alpha_ordinal": alpha["alpha_ordinal"],
+               **{f"{r['rater']}.consistency_rmse": r["consistency_rmse"] for r in raters}}
+    log.info("survey tables: %d raters, alpha (ordinal) %.4f -> %s", len(files),
+             alpha["alpha_ordinal"], out)
+    return written, metrics
