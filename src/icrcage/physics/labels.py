@@ -50,7 +50,10 @@ def physics_object(name: str, vertices: np.ndarray, density: float,
     pieces = [np.ascontiguousarray(p - centroid) for p in pieces if len(p) >= 3]
     if not pieces:
         raise UserError(f"{name}: the polygon has no convex piece of non-zero area")
-    return PhysicsObject(name=name, vertices=v, pieces=pieces,
+    centres = np.array([p.mean(axis=0) for p in pieces])
+    radii = np.array([np.hypot(*(p - p.mean(axis=0)).T).max() for p in pieces])
+    return PhysicsObject(name=name, vertices=v, pieces=pieces, piece_centres=centres + centroid,
+                         piece_radii=radii,
                          hull=np.ascontiguousarray(convex_hull(v) - centroid), centroid=centroid,
                          radius=radius, area=area, mass=density * area, moment=density * polar)
 

@@ -52,6 +52,8 @@ class PhysicsObject:
     name : str
     vertices : (v, 2) float64, counter-clockwise
     pieces : list of (k, 2) float64 convex pieces, relative to the centroid
+    piece_centres : (p, 2) float64 mean vertex of each piece (polygon frame)
+    piece_radii : (p,) float64 largest distance of a piece's vertex from its mean vertex
     hull : (h, 2) float64 convex hull vertices, relative to the centroid
     centroid : (2,) float64
     radius : float, R_O: the largest distance of a vertex from the centroid
@@ -61,6 +63,8 @@ class PhysicsObject:
     name: str
     vertices: np.ndarray
     pieces: list
+    piece_centres: np.ndarray
+    piece_radii: np.ndarray
     hull: np.ndarray
     centroid: np.ndarray
     radius: float
@@ -139,6 +143,11 @@ def simulate_grasp(obj: PhysicsObject, s: Settings, fa: np.ndarray, fb: np.ndarr
     run = np.flatnonzero(~blocked)
     if len(run) == 0:
         return TrialResult(outcome, displacement, 0, poses)
+    # Only the pieces a finger can reach: those within reach of the finger axis (both starts)
+    # by the radius, the clearance and twice the tolerance. A trial whose object moves farther
+    # has failed anyway; mass and moment are the whole polygon's.
+    reach = s.radius + s.clearance + 2.0 * s.tolerance
+    near = _segment_distance(obj.piece_centres, fa, fb) <= obj.piece_radii + reach  # (K, pieces)
     space = pymunk.Space()
     space.iterations = s.iterations
     space.collision_slop = 0.1 * s.radius  # overlap left alone: less creep of held objects
@@ -151,7 +160,8 @@ def simulate_grasp(obj: PhysicsObject, s: Settings, fa: np.ndarray, fb: np.ndarr
         grip.position = (float(mid[0]), float(mid[1]))
         body = pymunk.Body(obj.mass, obj.moment)
         body.position = (float(obj.centroid[0] + off[0]), float(obj.centroid[1] + off[1]))
-        shapes = [pymunk.Poly(body, [tuple(p) for p in piece]) for piece in obj.pieces]
+        shapes = [pymunk.Poly(body, [tuple(p) for p in obj.pieces[k]])
+                  for k in np.flatnonzero(near[t])]
         for sh in shapes:
             sh.friction = s.mu
         space.add(grip, body, *shapes)
@@ -259,6 +269,15 @@ def simulate_grasp(obj: PhysicsObject, s: Settings, fa: np.ndarray, fb: np.ndarr
     outcome[run[live[lost]]] = LOST
     displacement[run[live]] = last
     return TrialResult(outcome, displacement, steps, poses)
+
+
+def _segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(K, p) distance of each of ``points`` (p, 2) from each segment a[k] -> b[k] (K, 2)."""
+    d = (b - a)[:, None, :]
+    rel = points[None, :, :] - a[:, None, :]
+    ll = np.maximum((d * d).sum(axis=2), 1e-300)
+    t = np.clip((rel * d).sum(axis=2) / ll, 0.0, 1.0)
+    return np.hypot(*(rel - t[..., None] * d).transpose(2, 0, 1))
 
 
 def _to_polygon(points: np.ndarray, pose: np.ndarray, centroid: np.ndarray) -> np.ndarray:
