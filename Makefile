@@ -13,7 +13,7 @@ CORES ?= all
 SNAKEMAKE_ARGS ?=
 PYTEST_ARGS ?=
 
-.PHONY: help venv run quick test lint bench lock check-lock gpu slurm-test slurm-bench
+.PHONY: help venv run quick test lint bench lock check-lock gpu slurm-test slurm-bench survey
 
 help:
 	@echo "make run     set up .venv if needed, then run the whole pipeline (snakemake --cores $(CORES))"
@@ -23,6 +23,7 @@ help:
 	@echo "make slurm-test  tests/test_slurm.py on a local single-node Slurm (root; scripts/slurm-local.sh)"
 	@echo "make bench   benchmarks/icr_backends.py"
 	@echo "make slurm-bench  benchmarks/slurm.py --up: quick experiment, local vs a local Slurm (root)"
+	@echo "make survey  build the paper's expert survey plan, then serve the survey app on 127.0.0.1:8000"
 	@echo "make venv    only set up .venv from environment.lock"
 	@echo "make lock    regenerate environment.lock from pyproject.toml (uv)"
 	@echo "make gpu     add the GPU extra (environment.gpu.lock: pycuda, built against CUDA) to .venv"
@@ -52,6 +53,12 @@ bench: venv
 # the quick experiment with the local executor and through a Slurm started here, side by side
 slurm-bench: venv
 	$(PY) benchmarks/slurm.py --up
+
+# The grasp survey (docs/survey.md): the paper's expert plan (its DAG: features, the D_S network),
+# then the web app on it until Ctrl-C; invite raters with `.venv/bin/icrcage survey invite NAME`.
+survey: venv
+	$(SMK) --cores $(CORES) $(SNAKEMAKE_ARGS) results/survey/expert/plan.parquet
+	$(VENV)/bin/icrcage survey serve
 
 lock:
 	@bash scripts/lock.sh
