@@ -21,7 +21,8 @@ import numpy as np
 from icrcage.errors import UserError
 from icrcage.outputs import atomic_write
 
-__all__ = ["MESH_SUFFIXES", "load_mesh", "check_mesh", "ply_bytes", "write_ply", "atomic_write"]
+__all__ = ["MESH_SUFFIXES", "load_mesh", "check_mesh", "ply_bytes", "read_own_ply", "write_ply",
+           "atomic_write"]
 
 #: file suffixes ``load_mesh`` reads (lower case, with the dot)
 MESH_SUFFIXES = (".ply", ".obj", ".stl", ".off", ".glb", ".gltf")
@@ -122,6 +123,10 @@ def load_mesh(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
         raise UserError(f"{path}: cannot read ({exc.strerror or _reason(exc)})") from None
     if size == 0:
         raise UserError(f"{path}: file is empty")
+    if suffix == ".ply":
+        own = read_own_ply(p)
+        if own is not None:
+            return check_mesh(*own, path)
 
     import trimesh
 
@@ -155,6 +160,56 @@ def load_mesh(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     if suffix == ".stl":
         vertices, faces = _merge_exact(vertices, faces)
     return vertices, faces
+
+
+#: The header lines of :func:`ply_bytes` (comment lines aside), with and without face colours.
+_OWN_PLY = ("ply", "format binary_little_endian 1.0", "element vertex {v}", "property double x",
+            "property double y", "property double z", "element face {f}",
+            "property list uchar int vertex_indices")
+_OWN_PLY_RGB = ("property uchar red", "property uchar green", "property uchar blue")
+
+
+def read_own_ply(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray] | None:
+    """Read a PLY in exactly the layout :func:`ply_bytes` writes, with numpy alone; else None.
+
+    The prepared meshes are such files, and every ICR job reads one: this skips importing trimesh
+    (about 0.4 s, with scipy behind it). Any other header, a face that is not a triangle, or a size
+    that does not match returns None, and :func:`load_mesh` reads the file with trimesh instead.
+
+    Returns
+    -------
+    vertices : (v, 3) float64
+    faces : (n, 3) int64
+    """
+    with open(path, "rb") as fh:
+        head = fh.read(4096)
+        end = head.find(b"end_header\n")
+        if not head.startswith(b"ply\n") or end < 0:
+            return None
+        lines = [line for line in head[:end].decode("ascii", "replace").split("\n")
+                 if line and not line.startswith("comment ")]
+        try:
+            v = int(lines[2].split()[-1])
+            f = int(lines[6].split()[-1])
+        except (IndexError, ValueError):
+            return None
+        expected = [line.format(v=v, f=f) for line in _OWN_PLY]
+        if lines == expected:
+            fields = [("n", "u1"), ("v", "<i4", (3,))]
+        elif lines == expected + list(_OWN_PLY_RGB):
+            fields = [("n", "u1"), ("v", "<i4", (3,)), ("rgb", "u1", (3,))]
+        else:
+            return None
+        fh.seek(end + len(b"end_header\n"))
+        data = fh.read()
+    face_dtype = np.dtype(fields)
+    if v < 0 or f < 0 or len(data) != 24 * v + face_dtype.itemsize * f:
+        return None
+    vertices = np.frombuffer(data, "<f8", count=3 * v).reshape(v, 3).astype(np.float64)
+    rows = np.frombuffer(data, face_dtype, count=f, offset=24 * v)
+    if not np.all(rows["n"] == 3):
+        return None
+    return vertices, rows["v"].astype(np.int64)
 
 
 def ply_bytes(vertices: np.ndarray, faces: np.ndarray, comment: str | None = None,
