@@ -158,6 +158,35 @@ def test_icr_resources_follow_the_mesh_and_variant(tmp_path):
     assert large >= cluster.ICR_PAIR_MATRICES * 100_000**2 / 8 / 2**20
     assert cluster.is_gpu_variant("cuda-t1") and not cluster.is_gpu_variant("cpu-t2")
     assert not cluster.is_gpu_variant("auto-t1")
+    # auto asks for a GPU only where a GPU partition is configured; cuda always; cpu never
+    assert [cluster.icr_gpus(v) for v in ("cuda-t1", "auto-t2", "cpu-t2")] == [1, 0, 0]
+    assert [cluster.icr_gpus(v, "gpu") for v in ("cuda-t1", "auto-t2", "cpu-t2")] == [1, 1, 0]
+
+
+def test_auto_backend_asks_for_a_gpu_on_a_gpu_partition(tmp_path):
+    """icr.backend=auto: with $ICRCAGE_GPU_PARTITION the auto variant asks for one GPU (of
+    $ICRCAGE_GPU_MODEL) and every ICR job goes to that partition; without it, no GPU and the
+    profile's partition (dry runs of the quick experiment through the Slurm profile)."""
+    work = copy_workflow(tmp_path)
+    pattern = re.compile(r"^rule icr:\n(?:    .*\n)*?    wildcards: .*variant=(\S+)\n"
+                         r"(?:    .*\n)*?    resources: (.*)$", re.M)
+
+    def icr_resources(**env):
+        res = snakemake("-n", "--profile", "profiles/slurm", "--config",
+                        f"{QUICK} icr.backend=auto", cwd=work, env=slurm_env(**env))
+        out = res.stdout + res.stderr
+        assert res.returncode == 0, out
+        found: dict[str, set[tuple[str, str, str]]] = {}
+        for m in pattern.finditer(out):
+            r = dict(kv.split("=", 1) for kv in m[2].split(", "))
+            found.setdefault(m[1], set()).add((r["slurm_partition"], r["gpu"], r["gpu_model"]))
+        return found
+
+    assert icr_resources() == {v: {(PARTITION, "0", "")}
+                               for v in ("auto-t2", "reference-t1", "cpu-t1", "cpu-t2")}
+    assert icr_resources(**{cluster.ENV_GPU_PARTITION: "gpu", cluster.ENV_GPU_MODEL: "h100"}) == {
+        "auto-t2": {("gpu", "1", "h100")}, "reference-t1": {("gpu", "0", "")},
+        "cpu-t1": {("gpu", "0", "")}, "cpu-t2": {("gpu", "0", "")}}
     with pytest.raises(FileNotFoundError):
         cluster.ply_faces(tmp_path / "missing.ply")
 

@@ -7,7 +7,8 @@
 # host, see `localrules` in workflow/rules/report.smk and learn.smk); the workflow profile profiles/default/ still
 # applies underneath (rerun triggers, printed shell commands). Per-rule resources that follow from
 # the config are set in the rules themselves: icr's threads (= cpus-per-task) from the variant
-# (cpu-t2: 2), its mem_mb from the mesh's triangle count, one GPU for a cuda-* variant
+# (cpu-t2: 2), its mem_mb from the mesh's triangle count, one GPU for a cuda-* variant (and for
+# icr.backend=auto's variant when ICRCAGE_GPU_PARTITION is set)
 # (workflow/rules/common.smk). Before the first job, the workflow checks that the Slurm commands
 # are on PATH and that the partition exists, and stops with one line if not.
 #
@@ -15,7 +16,9 @@
 #   slurm_partition   the partition (here from $ICRCAGE_SLURM_PARTITION)
 #   slurm_account     the account to charge, if the site wants one: add  slurm_account: "'<acct>'"
 #   runtime / mem_mb  limits (minutes / MB) that fit the site's queues
-#   GPU model         export ICRCAGE_GPU_MODEL=a100 (cuda-* icr variants then ask --gpus=a100:1)
+#   GPU partition     export ICRCAGE_GPU_PARTITION=gpu (every icr job goes there; cuda-* and auto-*
+#                     variants ask for one GPU)
+#   GPU model         export ICRCAGE_GPU_MODEL=a100 (the icr jobs that ask for a GPU ask --gpus=a100:1)
 executor: slurm
 jobs: 100                      # Slurm jobs queued or running at once
 latency-wait: 60               # a shared filesystem may show a job's outputs late

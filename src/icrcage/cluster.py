@@ -3,7 +3,10 @@ check that a Slurm run can start at all.
 
 * :func:`icr_mem_mb` sizes an ICR job's memory from its mesh's triangle count (the PLY header): the
   engine holds a few bit-packed n x n pair matrices next to a fixed interpreter + numba footprint;
-* :func:`is_gpu_variant` tells the variants that need a GPU (``cuda-t1``, ...);
+* :func:`is_gpu_variant` tells the variants that need a GPU (``cuda-t1``, ...), and
+  :func:`icr_gpus` the GPUs an ICR job asks for: one for a ``cuda-*`` variant, and one for an
+  ``auto-*`` variant (``icr.backend=auto``) when a GPU partition is configured
+  (``$ICRCAGE_GPU_PARTITION``; the ICR jobs then go to that partition);
 * :func:`slurm_preflight` runs before the first job when the executor is ``slurm``: the Slurm
   commands must be on PATH, the controller must answer, and every partition the jobs ask for must
   exist; otherwise it raises :class:`~icrcage.errors.UserError` with one line, instead of sbatch
@@ -25,6 +28,9 @@ from icrcage.errors import UserError
 ENV_PARTITION = "ICRCAGE_SLURM_PARTITION"
 #: Environment variable naming the GPU model for cuda variants (e.g. ``a100``); empty: any GPU.
 ENV_GPU_MODEL = "ICRCAGE_GPU_MODEL"
+#: Environment variable naming a partition with GPUs: the ICR jobs go there, and ``auto-*``
+#: variants ask for a GPU as ``cuda-*`` ones do; empty: the default partition, ``auto`` asks none.
+ENV_GPU_PARTITION = "ICRCAGE_GPU_PARTITION"
 #: Slurm commands the executor calls.
 SLURM_COMMANDS = ("sbatch", "squeue", "sinfo", "scancel")
 
@@ -61,6 +67,21 @@ def icr_mem_mb(triangles: int) -> int:
 def is_gpu_variant(variant: str) -> bool:
     """``cuda-t1`` (any backend name starting with ``cuda``) runs on a GPU."""
     return str(variant).split("-t")[0].lower().startswith("cuda")
+
+
+def icr_gpus(variant: str, gpu_partition: str = "") -> int:
+    """GPUs an ICR job of ``variant`` asks Slurm for: 1 for ``cuda-*``; 1 for ``auto-*`` when
+    ``gpu_partition`` names a partition with GPUs (``auto`` runs ``cuda`` where it can, so
+    without a GPU it would run ``cpu``); else 0."""
+    backend = str(variant).split("-t")[0].lower()
+    if backend.startswith("cuda"):
+        return 1
+    return int(backend == "auto" and bool(gpu_partition))
+
+
+def gpu_partition() -> str:
+    """The partition with GPUs for the ICR jobs (``$ICRCAGE_GPU_PARTITION``), empty for none."""
+    return os.environ.get(ENV_GPU_PARTITION, "").strip()
 
 
 def gpu_model() -> str:

@@ -178,13 +178,21 @@ def icr_mem_mb(wildcards, input):
 
 
 def icr_gpu(wildcards):
-    """GPUs of an ICR job: one for a cuda-* variant (the plugin's `gpu` resource), else none."""
-    return int(cluster.is_gpu_variant(wildcards.variant))
+    """GPUs of an ICR job (the plugin's `gpu` resource): one for a cuda-* variant, and for an
+    auto-* one when $ICRCAGE_GPU_PARTITION names a GPU partition; else none."""
+    return cluster.icr_gpus(wildcards.variant, cluster.gpu_partition())
 
 
 def icr_gpu_model(wildcards):
-    """The GPU model a cuda-* variant asks for ($ICRCAGE_GPU_MODEL; empty: any GPU)."""
-    return cluster.gpu_model() if cluster.is_gpu_variant(wildcards.variant) else ""
+    """The GPU model a job that asks for a GPU names ($ICRCAGE_GPU_MODEL; empty: any GPU)."""
+    return cluster.gpu_model() if icr_gpu(wildcards) else ""
+
+
+def icr_partition():
+    """The ICR jobs' partition when $ICRCAGE_GPU_PARTITION is set (every variant, so that the
+    timed ones of Table 1 run on the same kind of node); else nothing: the profile's."""
+    partition = cluster.gpu_partition()
+    return {"slurm_partition": partition} if partition else {}
 
 
 def icr_repeats(variant):

@@ -19,6 +19,7 @@ rule icr:
         mem_mb=icr_mem_mb,
         gpu=icr_gpu,
         gpu_model=icr_gpu_model,
+        **icr_partition(),
     conda:
         "../envs/icrcage.yaml"
     shell:
