@@ -4,4 +4,6 @@ cores: 2
 rerun-triggers: [mtime, params, input, software-env, code]
 printshellcmds: true
 keep-going: false
+# after a crash or kill -9, a plain rerun redoes the jobs that were cut off (no --rerun-incomplete)
+rerun-incomplete: true
 show-failed-logs: true

@@ -24,6 +24,11 @@ Where the run goes:
 The Snakefile creates the database, the experiment and the parent run once, in the main process,
 before any job starts (:func:`start_parent_run`), and closes the parent run with
 :func:`end_parent_run`. MLflow is imported only when a run is opened.
+
+Every run is tagged with the host, pid and start time of the process that opened it; a run left
+RUNNING by a process that is gone (``kill -9``) is marked ``KILLED`` by the next invocation on
+that host (:func:`mark_dead_runs`, from :func:`start_parent_run`). A stage that ends with errors
+but no exception (:meth:`StageRun.mark_failed`) ends its run ``FAILED``.
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ import logging
 import math
 import os
 import random
+import socket
 import time
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
@@ -50,6 +56,11 @@ ENV_SLURM_JOB = "SLURM_JOB_ID"
 TAG_SLURM_JOB = "slurm.job_id"
 #: where new experiments keep their artifacts (default: tracking.artifacts)
 ENV_ARTIFACTS = "ICRCAGE_MLFLOW_ARTIFACTS"
+#: The process that opened a run (every run carries them): a run still RUNNING whose process is
+#: gone was killed; the next pipeline invocation on that host marks it KILLED.
+TAG_HOST = "icrcage.host"
+TAG_PID = "icrcage.pid"
+TAG_PID_START = "icrcage.pid_start"  # the process's start time (/proc), against reused pids
 
 #: SQLite busy timeout (seconds) added to SQLite tracking URIs that do not set one.
 SQLITE_TIMEOUT_S = 60
@@ -247,6 +258,7 @@ class StageRun:
     def __init__(self, mlflow_client=None, run_id: str | None = None):
         self._client = mlflow_client
         self.run_id = run_id
+        self.failed = False
 
     @property
     def active(self) -> bool:
@@ -307,6 +319,75 @@ class StageRun:
         for k, v in tags.items():
             _retry(self._client.set_tag, self.run_id, k, str(v))
 
+    def mark_failed(self, reason: str) -> None:
+        """End the run FAILED, not FINISHED, although no exception left the stage: it finished
+        with errors (the mesh stage with some objects failed exits 2); ``reason`` becomes the
+        tag ``icrcage.error``."""
+        self.failed = True
+        self.set_tags({"icrcage.error": reason[:5000]})
+
+
+def _start_ticks(pid: int) -> str:
+    """The start time of process ``pid`` in clock ticks since boot ("" where /proc has none)."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[19]
+    except (OSError, IndexError):
+        return ""
+
+
+def process_tags() -> dict[str, str]:
+    """Tags naming this process: host, pid and its start time."""
+    return {TAG_HOST: socket.gethostname(), TAG_PID: str(os.getpid()),
+            TAG_PID_START: _start_ticks(os.getpid())}
+
+
+def process_alive(pid: int, start: str = "") -> bool:
+    """Whether process ``pid`` (started at ``start`` ticks, when known) still runs on this host;
+    a zombie or another process that got the same pid counts as gone."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # it exists, owned by another user
+        pass
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as fh:
+            fields = fh.read().rsplit(")", 1)[1].split()
+        if fields[0] == "Z" or (start and fields[19] != start):
+            return False
+    except (OSError, IndexError):
+        pass
+    return True
+
+
+def mark_dead_runs(mlflow_client, experiment_ids: Iterable[str]) -> list[str]:
+    """Mark KILLED every RUNNING run of ``experiment_ids`` opened on this host by a process that
+    is gone (a pipeline or stage killed with -9, a lost node's job never reports); returns their
+    ids. Runs of other hosts, and of processes still alive, are left alone."""
+    host = socket.gethostname().replace("'", "")
+    query = f"attributes.status = 'RUNNING' and tags.`{TAG_HOST}` = '{host}'"
+    killed = []
+    token = None
+    while True:
+        page = _retry(mlflow_client.search_runs, list(experiment_ids), filter_string=query,
+                      max_results=1000, page_token=token)
+        for run in page:
+            tags = run.data.tags
+            try:
+                pid = int(tags.get(TAG_PID, ""))
+            except ValueError:
+                continue
+            if not process_alive(pid, tags.get(TAG_PID_START, "")):
+                _retry(mlflow_client.set_terminated, run.info.run_id, "KILLED")
+                killed.append(run.info.run_id)
+        token = page.token
+        if not token:
+            break
+    if killed:
+        _log.warning("tracking: %d run(s) of killed invocations marked KILLED", len(killed))
+    return killed
+
 
 def _flatten_numbers(metrics: Mapping[str, Any], prefix: str = "") -> dict[str, float]:
     out: dict[str, float] = {}
@@ -351,7 +432,8 @@ def stage_run(
         experiment_id = _retry(c.get_run, parent).info.experiment_id
     else:
         experiment_id = ensure_experiment(c, cfg["experiment"], cfg["artifacts"])
-    all_tags = {"icrcage.stage": stage, **{k: str(v) for k, v in (tags or {}).items()}}
+    all_tags = {"icrcage.stage": stage, **process_tags(),
+                **{k: str(v) for k, v in (tags or {}).items()}}
     if parent:
         all_tags["mlflow.parentRunId"] = parent
     if os.environ.get(ENV_SLURM_JOB):  # a cluster job: which one (the cluster's log, sacct, ...)
@@ -378,7 +460,8 @@ def child_run(
         return
     c = parent._client
     experiment_id = _retry(c.get_run, parent.run_id).info.experiment_id
-    all_tags = {"mlflow.parentRunId": parent.run_id, **{k: str(v) for k, v in (tags or {}).items()}}
+    all_tags = {"mlflow.parentRunId": parent.run_id, **process_tags(),
+                **{k: str(v) for k, v in (tags or {}).items()}}
     with _open_run(c, experiment_id, run_name, all_tags, params) as handle:
         yield handle
 
@@ -393,7 +476,7 @@ def _open_run(c, experiment_id: str, run_name: str, tags: Mapping[str, str],
     try:
         handle.log_params(params or {})
         yield handle
-        status = "FINISHED"
+        status = "FAILED" if handle.failed else "FINISHED"
     finally:
         _retry(c.set_terminated, handle.run_id, status)
 
@@ -414,7 +497,9 @@ def start_parent_run(
         return None
     c = client(cfg["uri"])
     experiment_id = ensure_experiment(c, cfg["experiment"], cfg["artifacts"])
-    all_tags = {"icrcage.stage": "pipeline", **{k: str(v) for k, v in (tags or {}).items()}}
+    mark_dead_runs(c, [experiment_id])  # runs an earlier invocation left RUNNING when killed
+    all_tags = {"icrcage.stage": "pipeline", **process_tags(),
+                **{k: str(v) for k, v in (tags or {}).items()}}
     run = _retry(c.create_run, experiment_id, run_name=run_name, tags=all_tags)
     if params:
         StageRun(c, run.info.run_id).log_params(params)

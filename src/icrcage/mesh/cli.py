@@ -69,6 +69,8 @@ def main(argv: list[str] | None = None) -> int:
         with stage_run("mesh", params={"objects": objects or "all", **mesh_cfg},
                        run_name="mesh-" + ",".join(objects) if objects else "mesh") as run:
             done, failed = run_mesh_stage(mesh_cfg, out_dir, objects)
+            if failed:  # exit status 2: the run is FAILED, not FINISHED
+                run.mark_failed("; ".join(str(exc) for exc in failed.values()))
             for name, stats in done.items():
                 run.log_metrics({name: {k: stats[k] for k in ("triangles", "vertices", "area",
                                                               "timing_s") if k in stats}})
