@@ -10,7 +10,7 @@ import pytest
 
 from icrcage.errors import UserError
 from icrcage.grasp2d.contacts import contact_points, grasp_pairs
-from icrcage.grasp2d.labels import (THESIS_DS, ds_report, label_column, pair_index,
+from icrcage.grasp2d.labels import (ds_report, label_column, pair_index,
                                     read_label_file, read_label_files, synthetic_labels)
 from icrcage.grasp2d.objects import KNOWN_OBJECTS, load_known
 
@@ -85,14 +85,46 @@ def test_concave_rule(ds):
     assert np.allclose(s, ds["vConcaveSmall"][2], equal_nan=True)
 
 
+def published_ds() -> dict:
+    """D_S as the thesis publishes it (§4.5.1), from the transcription shipped with the learning
+    stage (icrcage/learn/data/dataset_counts.csv), parsed here independently of THESIS_DS."""
+    import csv
+    import re
+    from importlib import resources
+
+    text = resources.files("icrcage.learn").joinpath("data", "dataset_counts.csv").read_text()
+    [row] = [r for r in csv.DictReader(line for line in text.splitlines()
+                                       if not line.startswith("#")) if r["dataset"] == "D_s"]
+    m = re.fullmatch(r"([\d,]+) non-zero-score grasps on (\w+) objects \(([^)]*)\) \+ ([\d,]+) "
+                     r"zero-score grasps.*", row["note"])
+    assert m, row["note"]
+    return {"total": int(row["grasps"]), "nonzero": int(m[1].replace(",", "")),
+            "zero": int(m[4].replace(",", "")), "objects": m[3].replace(" ", "").split(",")}
+
+
 def test_ds_report_against_the_thesis(ds):
+    """The report's thesis side equals the published D_S; its own side is the labels' counts, with
+    the fully specified objects at their closed-form values and the same five labelled objects."""
     per = {name: {"zero": int((s == 0).sum()), "nonzero": int((s > 0).sum())}
            for name, (_, _, s) in ds.items()}
     rep = ds_report(per)
-    assert rep["thesis"] == THESIS_DS and THESIS_DS["total"] == 18863
-    assert rep["ours"]["nonzero_objects"] == 5
-    assert rep["ours"]["total"] == rep["ours"]["zero"] + rep["ours"]["nonzero"]
-    assert len(rep["explanation"]) >= 2
+    pub = published_ds()
+    assert pub["zero"] + pub["nonzero"] == pub["total"] == 18863  # the transcription is consistent
+    assert rep["thesis"] == {"nonzero": pub["nonzero"], "zero": pub["zero"], "total": pub["total"],
+                             "nonzero_objects": len(pub["objects"])}
+    # ours: every labelled grasp counted once, zero or not; the objects the thesis labelled
+    labelled = sum(int(np.isfinite(s).sum()) for _, _, s in ds.values())
+    assert rep["ours"]["total"] == labelled
+    assert rep["ours"]["nonzero"] == sum(int(np.nansum(s > 0)) for _, _, s in ds.values())
+    nonzero_objects = sorted(name for name, (_, _, s) in ds.items() if np.nanmax(s) > 0)
+    assert nonzero_objects == sorted(pub["objects"]) and rep["ours"]["nonzero_objects"] == 5
+    # the square and the diamond are fully specified: 4 C(25, 2) same-edge zeros, 2 x 25 x 25
+    # opposing-edge grasps (the figures the explanation quotes)
+    for name in ("square", "diamond"):
+        assert rep["per_object"][name] == {"zero": 4 * math.comb(25, 2), "nonzero": 2 * 25 * 25}
+    assert f"{rep['ours']['zero']:,} here against {pub['zero']:,}" in rep["explanation"][0]
+    assert f"{rep['ours']['nonzero']:,} here against {pub['nonzero']:,}" in rep["explanation"][1]
+    assert f"Our D_S is {labelled:,} grasps against {pub['total']:,}" in rep["explanation"][2]
 
 
 # ---- label files ---------------------------------------------------------------------------
