@@ -165,12 +165,17 @@ def _main(args, capsys):
 
 def test_cli_invite_export_and_bad_databases(tmp_path, capsys):
     db = tmp_path / "survey.db"
-    code, out, err = _main(["survey", "export", "--db", str(db), "--out", str(tmp_path / "o")], capsys)
-    assert code == 2 and err.strip().splitlines() == [f"error: {db}: no answers yet, nothing to export"]
-    assert not (tmp_path / "o").exists()
+    export = ["survey", "export", "--db", str(db), "--out", str(tmp_path / "o")]
+    code, out, err = _main(export, capsys)
+    assert code == 2 and err.strip().splitlines() == [
+        f"error: {db}: no survey database (`icrcage survey serve` or `invite` makes one)"]
+    assert not db.exists()
     code, out, err = _main(["survey", "invite", "Ann Lee", "--db", str(db),
                             "--base-url", "http://lab.example:9000/"], capsys)
     assert code == 0 and out.startswith("http://lab.example:9000/s/") and len(out.strip()) == 26 + 32
+    code, out, err = _main(export, capsys)  # an empty survey
+    assert code == 2 and err.strip().splitlines() == [f"error: {db}: no answers yet, nothing to export"]
+    assert not (tmp_path / "o").exists()
     blocker = tmp_path / "a-file"
     blocker.write_text("")
     code, out, err = _main(["survey", "invite", "x", "--db", str(blocker / "survey.db")], capsys)

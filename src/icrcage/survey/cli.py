@@ -108,7 +108,7 @@ def _run(argv: list[str], log: logging.Logger) -> int:
         from .export import answer_counts, export
         from .store import Store
 
-        store = Store(db)
+        store = Store(db, create=False)
         out = Path(args.out) if args.out else Path(survey["out_dir"]) / str(survey["name"]) / "raters"
         written = export(store, out, args.pool)
         counts = answer_counts(store)

@@ -75,13 +75,18 @@ def rater_order(name: str, n: int) -> np.ndarray:
 class Store:
     """The database of one survey: ``Store(db)`` with a path or an SQLAlchemy URL."""
 
-    def __init__(self, db: str | Path):
+    def __init__(self, db: str | Path, create: bool = True):
+        """``create=False``: an SQLite file that does not exist is a UserError (export, tables)
+        instead of a new empty database."""
         from sqlalchemy import create_engine, event
         from sqlalchemy.exc import SQLAlchemyError
 
         self.url = db_url(db)
         self.label = str(db)
         sqlite = self.url.startswith("sqlite")
+        if sqlite and not create and not Path(self.url.split(":///", 1)[1]).is_file():
+            raise UserError(f"{self.label}: no survey database (`icrcage survey serve` or "
+                            "`invite` makes one)")
         if sqlite:
             folder = Path(self.url.split(":///", 1)[1]).parent
             if folder.exists() and not folder.is_dir():
