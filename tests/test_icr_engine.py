@@ -137,15 +137,47 @@ def test_table2_rows_match_the_thesis(name, grid):
             row.best_h, row.best_icr_size_1, row.best_icr_size_2), (name, row.theta_deg)
 
 
+def tied_mesh(seed=0):
+    """A mesh with real ties, and its S^0 as an (n, n) bool matrix.
+
+    The 320-triangle sphere at theta = 10 has ICRs at h = 0 only, every one of Q = 8/3 (one
+    triangle each side). Two more triangles, copies of triangle 0 and of its antipode, form an
+    isolated component: at h = 1 their balls do not grow, so level 1 repeats Q = 8/3 (a tie
+    between levels), and triangle 0 pairs with its antipode and with the copy (a tie in j). The
+    faces are shuffled, triangle 0 kept first, so that the engines' internal orders differ from
+    the caller's numbering the ties are broken in."""
+    from icrcage.geometry.force_closure import cos2_of
+
+    v, f = ico_sphere(4)
+    centres = v[f].mean(axis=1)
+    anti = int(np.argmin(centres @ centres[0]))
+    nv = len(v)
+    v = np.concatenate([v, v[f[0]], v[f[anti]]])
+    f = np.concatenate([f, [[nv, nv + 1, nv + 2], [nv + 3, nv + 4, nv + 5]]])
+    rest = np.random.default_rng(seed).permutation(np.arange(1, len(f)))
+    el = from_mesh(v, f[np.concatenate([[0], rest])])
+    words = _kernels.s0_reference(el.points, el.normals, el.degenerate, cos2_of(10.0))
+    s0 = np.unpackbits(words.view(np.uint8), axis=1, bitorder="little")[:, :el.n].astype(bool)
+    return el, s0
+
+
 def test_quality_and_tie_breaks():
     res = run_icr(sphere(4), 20.0, backend="cpu", threads=1)
     best = res.best
     assert best["q"] == pytest.approx((4 + 4) * (4 / 3 - 0))
-    # The best is the lowest (i, j) among the level's best pairs.
-    level = res.levels[best["h"]]
-    assert (level["best"]["i"], level["best"]["j"]) == (best["i"], best["j"])
-    assert best["i"] < best["j"]
     assert res.element_q.max() == pytest.approx(best["q"])
+    # real ties: lowest h, then i, then j
+    el, s0 = tied_mesh()
+    pairs = np.argwhere(np.triu(s0, 1))  # (i, j), i < j, in lexicographic order
+    i, j = pairs[0]
+    assert i == 0 and s0[0].sum() >= 2, "the lowest i must have two partners (a tie in j)"
+    for backend, threads in (("reference", 1), ("cpu", 1), ("cpu", 2)):
+        res = run_icr(el, 10.0, backend=backend, threads=threads)
+        level0, level1 = res.levels[0], res.levels[1]
+        assert level0["pairs"] == len(pairs) > 10 and level1["pairs"] >= 1
+        assert level0["best"]["q"] == level1["best"]["q"] == pytest.approx(8 / 3)  # tie in h
+        assert (level0["best"]["i"], level0["best"]["j"]) == (i, j), backend  # lowest i, then j
+        assert res.best == {"h": 0, **level0["best"]}, backend  # lowest h
 
 
 def test_regions_of_the_best_icr_are_consistent():
