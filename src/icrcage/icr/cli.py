@@ -57,6 +57,7 @@ def run(mesh: str, theta: float, backend: str = "cpu", threads: int | None = Non
     from .elements import from_mesh
     from ..config import theta_label
     from .engine import run_icr, warm_up
+    from .memory import check_host_memory
     from .outputs import write_icr_outputs
 
     from ..geometry.force_closure import cos2_of
@@ -73,7 +74,12 @@ def run(mesh: str, theta: float, backend: str = "cpu", threads: int | None = Non
         raise UserError(str(exc)) from None
     if out is not None:
         check_folder(out)  # before the work, not after it
+    on_host = _runs_on_host(backend)
+    if on_host:  # a PLY's header has the count: refuse a mesh too large before reading it
+        _check_memory_from_header(mesh, backend)
     vertices, faces = load_mesh(mesh)
+    if on_host:
+        check_host_memory(len(faces), backend, str(mesh))
     try:
         elements = from_mesh(vertices, faces)
     except UserError as exc:
@@ -107,6 +113,33 @@ def run(mesh: str, theta: float, backend: str = "cpu", threads: int | None = Non
     if track:
         _track(summary, out)
     return summary
+
+
+def _runs_on_host(backend: str) -> bool:
+    """Whether a ``backend`` run keeps its pair matrices in host memory (cpu, reference, and
+    auto without a usable GPU)."""
+    if backend in ("cpu", "reference"):
+        return True
+    if backend == "auto":
+        from .cuda import unavailable_reason
+
+        return unavailable_reason() is not None
+    return False
+
+
+def _check_memory_from_header(mesh: str, backend: str) -> None:
+    """:func:`.memory.check_host_memory` on the face count of a PLY's header (other formats, or a
+    header without one, are checked once loaded)."""
+    from ..cluster import ply_faces
+    from .memory import check_host_memory
+
+    if Path(mesh).suffix.lower() != ".ply":
+        return
+    try:
+        faces = ply_faces(mesh)
+    except (OSError, UserError, ValueError):
+        return  # load_mesh names what is wrong with the file
+    check_host_memory(faces, backend, str(mesh))
 
 
 def _track(summary: dict, out) -> None:

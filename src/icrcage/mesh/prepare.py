@@ -99,6 +99,8 @@ def prepare_object(name: str, mesh_cfg: dict, out_dir: str | os.PathLike) -> dic
     log.info("%s: loaded %d vertices, %d triangles (%.2f s)", name, len(vertices), len(faces),
              timing["load"])
 
+    # progress lines before the slow steps: a large scan spends minutes in each
+    log.info("%s: cleaning %d triangles", name, len(faces))
     t = time.perf_counter()
     vertices, faces, repairs = clean.clean_mesh(
         vertices, faces, merge_tolerance=merge_tol, min_component_fraction=min_fraction,
@@ -109,6 +111,8 @@ def prepare_object(name: str, mesh_cfg: dict, out_dir: str | os.PathLike) -> dic
 
     remesh_info, post_repairs = None, None
     if spec.get("remesh", True):
+        log.info("%s: remeshing %d triangles to about %d (cleaned in %.2f s)", name, len(faces),
+                 target, timing["clean"])
         t = time.perf_counter()
         vertices, faces, remesh_info = remesh.isotropic_remesh(
             vertices, faces, target,
@@ -127,6 +131,7 @@ def prepare_object(name: str, mesh_cfg: dict, out_dir: str | os.PathLike) -> dic
         if len(faces) == 0:
             raise UserError(f"{where}: remeshing left no triangles")
 
+    log.info("%s: measuring %d triangles", name, len(faces))
     t = time.perf_counter()
     stats = quality.mesh_stats(vertices, faces)
     if not stats["watertight"]:
