@@ -32,6 +32,22 @@ def png_size(path: Path) -> tuple[int, int]:
     return struct.unpack(">II", data[16:24])
 
 
+def colours(path: Path) -> dict[str, int]:
+    """Pixels of a rendered PNG by colour: region red and green, blue, any saturated colour (the
+    hues, the region colours), and the grey of triangles without an ICR."""
+    from matplotlib.image import imread
+
+    img = imread(path)[..., :3]
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    spread, top = img.max(-1) - img.min(-1), img.max(-1)
+    sat = spread > 0.5
+    return {"red": int((sat & (r > 0.6) & (g < 0.3) & (b < 0.3)).sum()),
+            "green": int((sat & (g > 0.4) & (r < 0.3) & (b < 0.35)).sum()),
+            "blue": int((sat & (b > 0.6) & (r < 0.3) & (g < 0.4)).sum()),
+            "saturated": int(sat.sum()),
+            "grey": int(((spread < 0.06) & (top > 0.45) & (top < 0.85)).sum())}
+
+
 @pytest.fixture
 def sphere():
     mesh = trimesh.creation.icosphere(subdivisions=2)  # 320 triangles
@@ -54,7 +70,8 @@ def test_fig8_png_of_the_configured_size(tmp_path, sphere):
     contacts = v[f[[i, j]]].mean(axis=1)
     out = render_fig8(v, f, regions, contacts, tmp_path / "fig8_s.png", "test", SMALL)
     assert png_size(out) == (640, 320)
-    assert out.stat().st_size > 5000
+    seen = colours(out)
+    assert seen["grey"] > 1000 and seen["red"] > 50 and seen["green"] > 50, seen  # mesh, regions
 
 
 def test_fig8_colours_the_regions(tmp_path, sphere):
@@ -78,6 +95,8 @@ def test_fig9_png_with_triangles_without_icr(tmp_path, sphere):
     q = np.where(c[:, 0] > -0.3, 1.0 + c[:, 0], 0.0)
     out = render_fig9(v, f, q, None, tmp_path / "fig9_s.png", "test", SMALL)
     assert png_size(out) == (640, 320)
+    seen = colours(out)  # the hues of the triangles with an ICR, grey for those without
+    assert min(seen["red"], seen["green"], seen["blue"]) > 500 and seen["grey"] > 500, seen
     rgb, has, qmin, qmax = quality_colours(q)
     assert rgb.shape == (len(f), 3) and has.dtype == bool
     assert (qmin, qmax) == (q[q > 0].min(), q.max())
@@ -89,9 +108,12 @@ def test_fig9_png_with_triangles_without_icr(tmp_path, sphere):
 
 def test_fig9_all_zero_and_constant_quality(tmp_path, sphere):
     v, f = sphere
-    render_fig9(v, f, np.zeros(len(f)), None, tmp_path / "z.png", "", SMALL)
+    seen = colours(render_fig9(v, f, np.zeros(len(f)), None, tmp_path / "z.png", "", SMALL))
+    assert seen["saturated"] == 0 and seen["grey"] > 1000, seen  # all grey, no colour bar
     rgb, has, _, _ = quality_colours(np.full(len(f), 0.5))
     assert has.all() and np.allclose(rgb, rgb[0]) and rgb[0][0] > 0.9  # all red
+    seen = colours(render_fig9(v, f, np.full(len(f), 0.5), None, tmp_path / "c.png", "", SMALL))
+    assert seen["red"] > 20 * (seen["green"] + seen["blue"]) and seen["grey"] < 2000, seen
 
 
 def test_20k_triangles_render(tmp_path):
@@ -155,6 +177,9 @@ def test_make_figures_from_an_icr_folder(tmp_path, sphere):
     p8, p9 = make_figures("sphere_s", ply, tmp_path / "icr", tmp_path / "figs", SMALL)
     assert (p8.name, p9.name) == ("fig8_sphere_s.png", "fig9_sphere_s.png")
     assert png_size(p8) == png_size(p9) == (640, 320)
+    seen8, seen9 = colours(p8), colours(p9)
+    assert seen8["red"] > 50 and seen8["green"] > 50, seen8  # regions.npz drawn
+    assert min(seen9["red"], seen9["green"], seen9["blue"]) > 200, seen9  # element_q's hues
     assert sorted(p.name for p in (tmp_path / "figs").iterdir()) == ["fig8_sphere_s.png", "fig9_sphere_s.png"]
 
 
@@ -187,7 +212,9 @@ def test_make_figures_without_an_icr(tmp_path, sphere):
     trimesh.Trimesh(v, f, process=False).export(ply)
     write_icr_dir(tmp_path / "icr", v, f, best=False)
     p8, p9 = make_figures("m", ply, tmp_path / "icr", tmp_path / "figs", SMALL)
-    assert p8.is_file() and p9.is_file()
+    seen8 = colours(p8)
+    assert seen8["saturated"] == 0 and seen8["grey"] > 1000, seen8  # the grey mesh, no regions
+    assert colours(p9)["saturated"] > 1000  # element_q is drawn all the same
 
 
 def test_load_mesh_keeps_face_order(tmp_path, sphere):
