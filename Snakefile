@@ -11,6 +11,9 @@
 
 
 include: "workflow/rules/common.smk"
+# Config sweeps (`--config sweep="key=a,b ..."`, docs/sweeps.md): SWEEP_TARGETS, the sweep's
+# summary, stands for `rule all`'s files (it asks for every point's); empty without a sweep.
+include: "workflow/rules/sweep.smk"
 
 
 report: "workflow/report/workflow.rst"
@@ -18,7 +21,7 @@ report: "workflow/report/workflow.rst"
 
 rule all:
     input:
-        final_outputs(),
+        SWEEP_TARGETS or final_outputs(),
     default_target: True
 
 

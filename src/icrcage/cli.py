@@ -58,6 +58,11 @@ STAGES: dict[str, tuple[str, tuple[str, ...], str]] = {
         (),
         "grasp-quality networks of chapter 4.5: 10-fold CV, tables 6-11, figures 17-40  [key=value ...]",
     ),
+    "sweep": (
+        "icrcage.sweep_cli",
+        (),
+        "a config sweep's points (plan) and comparison (summary): --sweep 'key=a,b ...' [--overrides ...]",
+    ),
     "survey": (
         "icrcage.survey.cli",
         (),

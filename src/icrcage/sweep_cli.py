@@ -1,0 +1,53 @@
+"""``icrcage sweep plan|summary``: the points of a config sweep, and their comparison.
+
+    icrcage sweep plan --sweep "features.theta_deg=10,20 learn.folds=3,5" [--overrides "experiment=quick"] [--name NAME]
+    icrcage sweep summary --sweep ... [--overrides ...] [--name NAME] [--out DIR]
+
+``plan`` prints the grid: each point and the stage folders it uses (points that share a folder
+share that stage's jobs). ``summary`` writes results/sweeps/<name>/summary.{csv,md}, figures/,
+points/ and one MLflow run per point (see :mod:`icrcage.sweep_summary`); the workflow's
+``sweep_summary`` rule runs it once every point's files exist. The same arguments as
+``snakemake --config overrides=... sweep=... sweep_name=...``; see docs/sweeps.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from icrcage import config as icfg
+from icrcage import sweep as sweeps
+from icrcage.cli import run_stage_cli
+from icrcage.errors import UserError
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="icrcage sweep", add_help=False)
+    p.add_argument("step", choices=("plan", "summary"))
+    p.add_argument("--sweep", required=True)
+    p.add_argument("--overrides", default="")
+    p.add_argument("--name", default=None)
+    p.add_argument("--out", default=None)
+    return p
+
+
+def _body(argv: list[str], log) -> int:
+    try:
+        args = _parser().parse_args(argv)
+    except SystemExit:
+        raise UserError("usage: icrcage sweep plan|summary --sweep 'key=a,b ...' "
+                        "[--overrides '...'] [--name NAME] [--out DIR]") from None
+    base = icfg.split_overrides(args.overrides)
+    plan = sweeps.plan(base, args.sweep, args.name)
+    if args.step == "plan":
+        print(sweeps.describe(plan))
+        return 0
+    from icrcage.sweep_summary import write_summary
+
+    tracking = icfg.stage(icfg.compose(base), "tracking")
+    write_summary(plan, Path(args.out or plan.dir), tracking_section=tracking)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_stage_cli(argv, __doc__, "icrcage.sweep", _body)

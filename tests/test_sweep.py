@@ -1,0 +1,243 @@
+"""Config sweeps (docs/sweeps.md): the grammar, the checks, the stage folders, the DAG, one run.
+
+Fast tests call :func:`icrcage.sweep.plan`; the DAG tests dry-run ``snakemake -n`` with a sweep;
+the end-to-end test (``workflow`` mark) runs one small sweep in a copy of the quick experiment's
+session run (``quick_run``), its meshes, ICR results, tables 1-2 and cages copied into the sweep's
+stage folders so that only the swept stages run.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from conftest import copy_workflow, workflow_env
+from icrcage import sweep as sweeps
+from icrcage.errors import UserError
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIG = REPO / "config"
+
+
+def plan(sweep: str, base: str = "experiment=quick", name: str | None = None) -> sweeps.Sweep:
+    return sweeps.plan(base.split(), sweep, name, config_dir=CONFIG)
+
+
+def snakemake(*args: str, cwd: Path = REPO, timeout: float = 600) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "snakemake", *args], cwd=cwd,
+                          env=workflow_env(), capture_output=True, text=True, timeout=timeout)
+
+
+def job_counts(output: str) -> dict[str, int]:
+    """Dry run's "Job stats": rule -> count, a point's rules (``sweep_<point>_<rule>``) summed
+    under their rule's name."""
+    counts: dict[str, int] = {}
+    if "Job stats:" not in output:
+        return counts
+    for line in output.split("Job stats:", 1)[1].splitlines()[3:]:
+        m = re.fullmatch(r"(\w+)\s+(\d+)", line.strip())
+        if not m:
+            break
+        if m[1] != "total":
+            counts[m[1]] = int(m[2])
+    return counts
+
+
+def by_rule(counts: dict[str, int], points: list[sweeps.Point]) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for name, n in counts.items():
+        for p in points:
+            name = name.removeprefix(f"{p.module}_")
+        out[name] = out.get(name, 0) + n
+    return out
+
+
+def dry_run(overrides: str, sweep: str, *extra: str, cwd: Path = REPO) -> str:
+    res = snakemake("-n", "--config", f"overrides={overrides}", f"sweep={sweep}", *extra, cwd=cwd)
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
+    return res.stdout + res.stderr
+
+
+# ---- the grammar and the checks -------------------------------------------------------------
+
+
+def test_grid_from_hydra_grammar():
+    p = plan("features.theta_deg=10,20 cage.planning.planner=choice(RRT,PRM)")
+    assert [pt.name for pt in p.points] == [
+        f"theta_deg={t},planner={pl}" for t in (10, 20) for pl in ("RRT", "PRM")]
+    assert p.name == "theta_deg-planner" and p.dir == "results/sweeps/theta_deg-planner"
+    assert p.points[1].cfg["features"]["theta_deg"] == 10
+    assert p.points[1].cfg["cage"]["planning"]["planner"] == "PRM"
+    r = plan("learn.train.iterations=range(10,30,10)", name="iters")
+    assert [pt.values for pt in r.points] == [{"learn.train.iterations": str(v)} for v in (10, 20)]
+    assert r.name == "iters"
+
+
+@pytest.mark.parametrize("sweep,message", [
+    ("features.theta=10,20", "sweep: unknown key 'features.theta' (did you mean: features.theta_deg"),
+    ("features.theta_deg=abc,20", "sweep: features.theta_deg=abc: expected a number (the base value is 20.0)"),
+    ("cage.planning.planner=1,2", "sweep: cage.planning.planner=1: expected a string"),
+    ("features.theta_deg=", "sweep: features.theta_deg=: no values"),
+    ("features.theta_deg=range(0)", "sweep: features.theta_deg=range(0): no values"),
+    ("features.theta_deg=10,20 features.theta_deg=30", "sweep: features.theta_deg is swept twice"),
+    ("features.theta_deg=10,20,10", "sweep: features.theta_deg: 10 listed twice"),
+    ("features.theta_deg=shuffle(10,20)", "sweep: features.theta_deg=shuffle(10,20): glob and shuffle"),
+    ("features.theta_deg=20,95", "sweep point theta_deg=95: features.theta_deg"),
+    ("learn.folds=3,1", "sweep point folds=1: learn.folds=1: must be an integer >= 2"),
+])
+def test_bad_sweeps(sweep, message):
+    with pytest.raises(UserError) as err:
+        plan(sweep)
+    assert str(err.value).startswith(message), str(err.value)
+    assert "\n" not in str(err.value)
+
+
+def test_bad_sweep_stops_snakemake_in_one_line():
+    """(the other bad sweeps go through the same plan() and stop())"""
+    res = snakemake("-n", "--config", "overrides=experiment=quick", "sweep=features.theta_deg=20,95")
+    lines = [ln for ln in (res.stdout + res.stderr).splitlines()
+             if ln.strip() and not ln.startswith("Using workflow specific profile")]
+    assert res.returncode != 0 and len(lines) == 1, lines
+    assert lines[0].startswith("error: sweep point theta_deg=95: features.theta_deg"), lines
+
+
+def test_stage_hashes_follow_what_each_stage_reads():
+    """A key changes the folders of its stage and of the stages downstream, no other."""
+    p = plan("learn.train.iterations=10,20").points[0]
+    base = sweeps.stage_hashes(p.cfg)
+
+    def changed(key, value):
+        cfg = copy.deepcopy(p.cfg)
+        *parents, last = key.split(".")
+        node = cfg
+        for part in parents:
+            node = node[part]
+        node[last] = value
+        return {s for s, h in sweeps.stage_hashes(cfg).items() if h != base[s]}
+
+    chapter4 = {"features", "learn", "survey"}  # the feature table and what reads it
+    assert changed("learn.train.iterations", 20) == {"learn", "survey"}
+    # physics_correlations reads the feature table: the physics stage hashes all of features
+    assert changed("features.theta_deg", 10.0) == {"physics", *chapter4}
+    assert changed("features.contacts.n", 50) == {"cage", "physics", *chapter4}
+    assert changed("cage.planning.planner", "PRM") == {"cage", "physics", *chapter4}
+    assert changed("physics.trials", 2) == {"physics", *chapter4}
+    assert changed("mesh.target_faces", 1000) == {"mesh", "icr", "report"}
+    assert changed("icr.timing.repeats", 2) == {"icr", "report"}
+    assert changed("icr.figure_theta", 10) == {"report"}
+    assert changed("cage.objects", ["circle"]) == set()  # only which jobs run
+    assert changed("features.out_dir", "elsewhere") == set()  # the folders are not hashed
+    assert p.hashes == base
+    # the folders the stage CLIs write to move with the hash; the plain defaults are the layout
+    assert f"++learn.tables_dir={p.folders['learn']}/tables" in p.dir_overrides()
+    assert p.replace_prefix()["results/meshes/"] == f"{p.folders['mesh']}/meshes/"
+
+
+# ---- the DAG -------------------------------------------------------------------------------
+
+
+def test_learning_sweep_runs_upstream_once():
+    """Two points over a learning key: one mesh, ICR, cage and feature job each, the networks
+    twice; a plain run's paths are not touched."""
+    sweep = "learn.train.iterations=10,20"
+    out = dry_run("experiment=quick", sweep)
+    counts = job_counts(out)
+    first, second = plan(sweep).points
+    mine = [{r.removeprefix(f"{p.module}_"): n for r, n in counts.items()
+             if r.startswith(f"{p.module}_")} for p in (first, second)]
+    # the first point's rules make the shared files, the second point runs its networks only
+    assert {"mesh", "icr", "tables", "cage", "features", "learn_cv"} <= set(mine[0]), mine
+    assert mine[1] and all(r.startswith(("learn_", "survey_")) for r in mine[1]), mine
+    assert mine[1] == {r: n for r, n in mine[0].items() if r in mine[1]}
+    assert counts["sweep_summary"] == 1
+    outputs = re.findall(r"^\s+output: (.*)$", out, re.M)
+    assert outputs and all(f.startswith("results/sweeps/") for o in outputs for f in o.split(", "))
+
+
+# ---- one run ------------------------------------------------------------------------------
+
+#: learning reduced to its minimum: one structure, two folds, a few iterations, no ablation
+MINIMAL_LEARNING = ("experiment=quick learn.structures=[N_t5d] learn.best=N_t5d learn.folds=2 "
+                    "learn.train.generations=1 learn.train.population=4 learn.train.iterations=3 "
+                    "learn.ablation.enabled=false")
+FEATURE_SWEEP = "features.theta_deg=15,20"
+
+
+def seed_upstream(plain: Path, work: Path, point: sweeps.Point, stages=("mesh", "icr", "report",
+                                                                          "cage")) -> None:
+    """Copy a plain run's results of ``stages`` into the point's stage folders (same config: the
+    same files), so that the sweep runs only the stages its keys reach."""
+    for stage in stages:
+        for folder in sweeps.STAGES[stage].folders:
+            rel = (sweeps._relative_to_results(sweeps._get(point.cfg, folder[1:]), folder)
+                   if folder.startswith("@") else folder)
+            if (plain / "results" / rel).is_dir():
+                shutil.copytree(plain / "results" / rel, work / point.folders[stage] / rel,
+                                dirs_exist_ok=True)
+
+
+@pytest.fixture(scope="module")
+def feature_sweep(quick_run, tmp_path_factory):
+    plain, _ = quick_run
+    work = copy_workflow(tmp_path_factory.mktemp("sweep"))
+    p = sweeps.plan(MINIMAL_LEARNING.split(), FEATURE_SWEEP, config_dir=work / "config")
+    for point in p.points:
+        seed_upstream(plain, work, point)
+    res = snakemake("--cores", "2", "--config", f"overrides={MINIMAL_LEARNING}",
+                    f"sweep={FEATURE_SWEEP}", cwd=work, timeout=900)
+    assert res.returncode == 0, res.stdout[-4000:] + res.stderr[-4000:]
+    return plain, work, p, res
+
+
+@pytest.mark.workflow
+def test_feature_sweep_points_and_summary(feature_sweep):
+    plain, work, p, res = feature_sweep
+    ran = by_rule(dict.fromkeys(re.findall(r"Finished jobid: \d+ \(Rule: (\w+)\)",
+                                           res.stdout + res.stderr), 0), p.points)
+    assert {"mesh", "icr", "cage", "tables"}.isdisjoint(ran), ran  # seeded: not run again
+    summary = pd.read_csv(work / p.dir / "summary.csv")
+    assert list(summary["point"]) == ["theta_deg=15", "theta_deg=20"]
+    assert list(summary["features.theta_deg"]) == [15, 20]
+    for point, (_, row) in zip(p.points, summary.iterrows()):
+        t6 = pd.read_csv(work / point.folders["learn"] / "tables" / "table6.csv")
+        assert list(t6["network"]) == ["N_t5d"]
+        assert row["table6.N_t5d.loss"] == pytest.approx(t6["rmse_scaled_mean"][0], rel=1e-12)
+        assert row["table6.N_t5d.correlation"] == pytest.approx(t6["correlation_mean"][0], rel=1e-12)
+        t1 = pd.read_csv(work / point.folders["report"] / "tables" / "table1.csv", comment="#")
+        assert not math.isnan(row["table1.best_size_mean"]) and len(t1)
+        assert (work / p.dir / "points" / point.name / "learn" / "tables" / "table6.csv").is_file()
+    assert (work / p.dir / "figures" / "table6.N_t5d.loss.png").read_bytes()[:4] == b"\x89PNG"
+    assert "theta_deg=15" in (work / p.dir / "summary.md").read_text()
+
+
+@pytest.mark.workflow
+def test_feature_sweep_tables_match_a_plain_run(feature_sweep):
+    """θ changes f_fc, f_id, f_is and nothing else; the point at the plain run's θ is the plain
+    run's table."""
+    plain, work, p, _ = feature_sweep
+    tables = [pd.read_parquet(work / pt.folders["features"] / "features" / "features.parquet")
+              for pt in p.points]
+    reference = pd.read_parquet(plain / "results" / "features" / "features.parquet")
+    pd.testing.assert_frame_equal(tables[1], reference)
+    theta = ["f_fc", "f_id", "f_is"]
+    for col in tables[0].columns:
+        same = tables[0][col].equals(tables[1][col])
+        assert same == (col not in theta), col
+
+
+@pytest.mark.workflow
+def test_feature_sweep_rerun_and_one_more_value(feature_sweep):
+    plain, work, p, _ = feature_sweep
+    assert job_counts(dry_run(MINIMAL_LEARNING, FEATURE_SWEEP, cwd=work)) == {}
+    wider = "features.theta_deg=15,20,25"
+    counts = by_rule(job_counts(dry_run(MINIMAL_LEARNING, wider, cwd=work)), plan(wider).points)
+    assert counts == {"features": 1, "learn_cv": 1, "learn_predict": 1, "learn_tables": 1,
+                      "learn_figures": 1, "sweep_summary": 1, "all": 1}, counts

@@ -1,0 +1,75 @@
+# Config sweeps, the helpers of sweep.smk (docs/sweeps.md): plan the sweep (every point composed
+# and checked before any job), load the workflow once per point as a Snakemake module, order the
+# rules of points that share a stage folder, check that every rule writes inside them.
+
+from icrcage import sweep as sweeps
+
+SWEEP = (
+    checked(sweeps.plan, OVERRIDES, config["sweep"], config.get("sweep_name"), config_dir=CONFIG_DIR)
+    if config.get("sweep")
+    else None
+)
+
+
+def sweep_load_points(plan):
+    """One module per point, its rules `<module>_<rule>`; an error of a point's config that only
+    the workflow checks (an object that does not exist) names the point."""
+    for point in plan.points:
+        workflow.module(
+            point.module,
+            snakefile=workflow.main_snakefile,
+            config=sweeps.module_config(point),
+            replace_prefix=point.replace_prefix(),
+        )
+        try:
+            workflow.userule(rules=["*"], from_module=point.module, name_modifier=f"{point.module}_*")(
+                lambda: None
+            )
+        except SystemExit as exc:
+            stop(f"sweep point {point.name}: {str(exc.code).removeprefix('error: ')}")
+
+
+def sweep_rule_names(point):
+    return [r.name for r in workflow.rules if r.name.startswith(f"{point.module}_")]
+
+
+def sweep_order_rules(plan):
+    """Points that share a stage folder have rules making the same files: the first point's
+    rule makes them (its config agrees with the others' on everything the stage reads)."""
+    first = plan.points[0].module
+    for name in sweep_rule_names(plan.points[0]):
+        base = name.removeprefix(f"{first}_")
+        workflow.ruleorder(*(f"{p.module}_{base}" for p in plan.points))
+        if base in workflow._localrules:
+            workflow.localrules(*(f"{p.module}_{base}" for p in plan.points))
+
+
+def sweep_check_paths(plan):
+    """Every file of a point's rules lies in its stage folders: a rule writing elsewhere (a new
+    stage missing from icrcage.sweep.STAGES) would let one point's files stand for another's."""
+    for point in plan.points:
+        for name in sweep_rule_names(point):
+            job_rule = workflow.get_rule(name)
+            for f in [*job_rule.output, *job_rule.log]:
+                if not str(f).startswith(f"{sweeps.STAGES_DIR}/"):
+                    stop(
+                        f"sweep: rule {name.removeprefix(point.module + '_')} writes {f}, outside the "
+                        f"stage folders; add its stage to icrcage.sweep.STAGES"
+                    )
+
+
+def sweep_targets():
+    """What every point's `rule all` asks for."""
+    return [f for p in SWEEP.points for f in getattr(rules, f"{p.module}_all").input]
+
+
+if SWEEP is not None:
+    sweep_load_points(SWEEP)
+    sweep_order_rules(SWEEP)
+    sweep_check_paths(SWEEP)
+    PARENT_RUN["name"] = f"sweep-{SWEEP.name}"
+    PARENT_RUN["tags"] = {
+        "icrcage.sweep": SWEEP.name,
+        "icrcage.sweep.keys": " ".join(a.key for a in SWEEP.axes),
+        "icrcage.sweep.points": len(SWEEP.points),
+    }
