@@ -12,6 +12,8 @@ fingers:
   radius: 0.0                 # finger discs; 0: points
   clearance: 0.5              # fingers backed off along the contact normals (object units, > 0)
 resolution_fraction: 0.5      # motion resolution = this x the thinnest part of the object
+thickness_floor: 0.05         # parts thinner than this x the object's radius count as this thick
+                              # (silhouettes' tips; the known objects' thinnest: ring 0.071)
 planning:                     # OMPL (ompl 2.0.1 Python bindings)
   planner: RRT                # RRT | RRTConnect | PRM
   queries: 4                  # K independent queries per grasp

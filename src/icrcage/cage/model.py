@@ -16,8 +16,13 @@ formation rigidly: turned by ``theta`` about the formation's centroid ``c``, the
   SE(2) interpolation), cut into sub-steps along which no finger travels more than the *motion
   resolution*; each finger's chord of each sub-step is checked *exactly* against every edge of O
   (segment-to-segment distance >= r_eff). Sub-steps only approximate the arcs of a rotation, by at
-  most ``resolution * dtheta / 8``, so the resolution is derived from the thinnest part of O
-  (:func:`thinnest_part`, times ``resolution_fraction``): no finger can pass through O.
+  most ``resolution * dtheta / 8`` (dtheta <= resolution / rho_max: a sagitta of at most
+  ``resolution**2 / (8 rho_max)``), so the resolution is derived from the thinnest part of O
+  (:func:`thinnest_part`, times ``resolution_fraction``): no finger can pass through O. A
+  ``thickness_floor`` (a fraction of O's radius) counts thinner parts as that thick: a
+  silhouette's sharp tips and sub-pixel necks measure a few hundredths of a unit (the horse:
+  0.04, 0.002 of its radius), which would cut its motions into tens of thousands of sub-steps,
+  while a sagitta below 0.01 units is far below the outline's own precision (a pixel, about 0.1).
 
 All kernels are numba-compiled and take flat float64 arrays; the classes hold what one object
 (:class:`CageObject`) and one formation (:class:`Formation`) need.
@@ -104,14 +109,34 @@ def _inside(px, py, poly):
     return inside
 
 
+@nb.njit(cache=True, inline="always")
+def _box_pad(r2, ax, ay, bx, by):
+    """How far beyond a segment's bounding box an edge must lie to be farther than sqrt(r2): the
+    radius plus a margin far above rounding (1e-9 of the coordinates' size), so that skipping
+    such edges never changes a result of the exact tests."""
+    return math.sqrt(r2) + 1e-9 * (abs(ax) + abs(ay) + abs(bx) + abs(by) + 1.0)
+
+
+@nb.njit(cache=True, inline="always")
+def _edge_outside_box(px, py, qx, qy, lox, loy, hix, hiy):
+    """Whether edge pq lies wholly on one side of the box [lox, hix] x [loy, hiy]."""
+    return ((px < lox and qx < lox) or (px > hix and qx > hix)
+            or (py < loy and qy < loy) or (py > hiy and qy > hiy))
+
+
 @nb.njit(cache=True)
 def _point_clear(px, py, poly, r2):
-    """Whether a disc centred at (px, py) with squared radius r2 stays clear of polygon ``poly``."""
+    """Whether a disc centred at (px, py) with squared radius r2 stays clear of polygon ``poly``.
+    Edges outside the disc's padded bounding box are skipped (they cannot be nearer than r)."""
     if _inside(px, py, poly):
         return False
+    pad = _box_pad(r2, px, py, px, py)
+    lox, loy, hix, hiy = px - pad, py - pad, px + pad, py + pad
     n = poly.shape[0]
     for i in range(n):
         k = i + 1 if i + 1 < n else 0
+        if _edge_outside_box(poly[i, 0], poly[i, 1], poly[k, 0], poly[k, 1], lox, loy, hix, hiy):
+            continue
         if _point_segment_dist2(px, py, poly[i, 0], poly[i, 1], poly[k, 0], poly[k, 1]) < r2:
             return False
     return True
@@ -120,12 +145,18 @@ def _point_clear(px, py, poly, r2):
 @nb.njit(cache=True)
 def _segment_clear(ax, ay, bx, by, poly, r2):
     """Whether a disc of squared radius r2 swept along segment ab stays clear of ``poly`` (its
-    start a is assumed clear: a swept segment then can only meet O by coming near an edge)."""
+    start a is assumed clear: a swept segment then can only meet O by coming near an edge).
+    Edges outside the sweep's padded bounding box are skipped (they cannot be nearer than r)."""
     if _inside(bx, by, poly):
         return False
+    pad = _box_pad(r2, ax, ay, bx, by)
+    lox, loy = min(ax, bx) - pad, min(ay, by) - pad
+    hix, hiy = max(ax, bx) + pad, max(ay, by) + pad
     n = poly.shape[0]
     for i in range(n):
         k = i + 1 if i + 1 < n else 0
+        if _edge_outside_box(poly[i, 0], poly[i, 1], poly[k, 0], poly[k, 1], lox, loy, hix, hiy):
+            continue
         if _segment_segment_dist2(ax, ay, bx, by, poly[i, 0], poly[i, 1],
                                   poly[k, 0], poly[k, 1]) < r2:
             return False
@@ -451,7 +482,8 @@ class CageObject:
     centroid : (2,) float64, area centroid
     radius : float, largest distance of a vertex from the centroid
     thinnest : float, :func:`thinnest_part`
-    resolution : float, the motion resolution (``thinnest * resolution_fraction``)
+    resolution : float, the motion resolution:
+      ``resolution_fraction * max(thinnest, thickness_floor * radius)``
     """
 
     name: str
@@ -464,16 +496,20 @@ class CageObject:
 
     @classmethod
     def from_vertices(cls, name: str, vertices: np.ndarray,
-                      resolution_fraction: float = 0.5) -> CageObject:
+                      resolution_fraction: float = 0.5,
+                      thickness_floor: float = 0.0) -> CageObject:
+        """``thickness_floor`` (a fraction of the radius): parts thinner than that count as that
+        thick for the motion resolution (module docs); 0: the thinnest part as measured."""
         import shapely
 
         v = np.ascontiguousarray(vertices, dtype=np.float64)
         poly = shapely.Polygon(v)
         centroid = np.array([poly.centroid.x, poly.centroid.y])
         thin = thinnest_part(v)
+        radius = float(np.max(np.hypot(*(v - centroid).T)))
+        thick = max(thin, float(thickness_floor) * radius)
         return cls(name=name, vertices=v, hull=convex_hull(v), centroid=centroid,
-                   radius=float(np.max(np.hypot(*(v - centroid).T))), thinnest=thin,
-                   resolution=thin * float(resolution_fraction))
+                   radius=radius, thinnest=thin, resolution=thick * float(resolution_fraction))
 
     @property
     def polygon(self):

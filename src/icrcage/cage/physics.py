@@ -128,16 +128,13 @@ def simulate(f: Formation, pieces: list[np.ndarray], settings: PhysicsSettings,
     # apart: keep that far below the finger radius, so no finger sinks into O
     space.collision_slop = 0.01 * finger_r
     centroid = obj.centroid
-    local = [np.ascontiguousarray(p - centroid) for p in pieces]
     mass = 1.0
-    area = sum(abs(_area(p)) for p in local)
-    moment = sum(pymunk.moment_for_poly(mass * abs(_area(p)) / area, [tuple(q) for q in p])
-                 for p in local)
+    local, moment = _rigid_body(pieces, centroid, mass)
     bodies = []
     for t in range(m):
         body = pymunk.Body(mass, moment)
         body.position = (float(centroid[0] + t * spacing), float(centroid[1]))
-        shapes = [pymunk.Poly(body, [tuple(q) for q in p]) for p in local]
+        shapes = [pymunk.Poly(body, p) for p in local]
         for sh in shapes:
             sh.friction = s.friction
             sh.elasticity = s.elasticity
@@ -151,36 +148,74 @@ def simulate(f: Formation, pieces: list[np.ndarray], settings: PhysicsSettings,
     hull_local = np.ascontiguousarray(obj.hull - centroid)
     fingers_hull = np.ascontiguousarray(f.hull_rel + f.centre)
     steps = np.full(m, s.max_steps + 1, dtype=np.int64)
-    active = np.ones(m, dtype=bool)
-    pos = np.empty((m, 2))
-    ang = np.empty(m)
+    pos = np.zeros((m, 2))
+    ang = np.zeros(m)
     speed = s.kick_speed * size
+    # The step loop calls chipmunk (pymunk's cffi library) directly: the same calls pymunk's
+    # Body.position, Body.angle, apply_impulse_at_local_point, angular_velocity and Space.step
+    # make, without their Python wrappers (the loop's cost): the same trials, bit for bit
+    # (tests/test_cage_estimators.py). Space.step's extra work is for callbacks; there are none.
+    from pymunk._chipmunk import lib
+
+    space_ptr = space._space
+    handles = [b._body for b in bodies]
+    get_pos, get_angle = lib.cpBodyGetPosition, lib.cpBodyGetAngle
+    get_w, set_w = lib.cpBodyGetAngularVelocity, lib.cpBodySetAngularVelocity
+    impulse = lib.cpBodyApplyImpulseAtLocalPoint
+    space_step = lib.cpSpaceStep
+    dt = float(s.dt)
+    radius = float(f.radius)
+    active = list(range(m))
+    origin = (0, 0)
     for step in range(1, s.max_steps + 1):
         if (step - 1) % s.kick_every == 0:
             phi = rng.uniform(0.0, 2.0 * math.pi, m)
             spin = rng.uniform(-1.0, 1.0, m)
-            for t in np.flatnonzero(active):
-                b = bodies[t]
-                b.apply_impulse_at_local_point(
-                    (float(mass * speed * math.cos(phi[t])), float(mass * speed * math.sin(phi[t]))))
-                b.angular_velocity = b.angular_velocity + float(s.kick_speed * spin[t])
-        space.step(s.dt)
-        idx = np.flatnonzero(active)
-        for t in idx:
-            p = bodies[t].position
+            for t in active:
+                h = handles[t]
+                impulse(h, (float(mass * speed * math.cos(phi[t])),
+                            float(mass * speed * math.sin(phi[t]))), origin)
+                set_w(h, get_w(h) + float(s.kick_speed * spin[t]))
+        space_step(space_ptr, dt)
+        for t in active:
+            h = handles[t]
+            p = get_pos(h)
             pos[t, 0] = p.x
             pos[t, 1] = p.y
-            ang[t] = bodies[t].angle
+            ang[t] = get_angle(h)
         gaps = _gaps(pos, ang, hull_local, fingers_hull, spacing)
-        free = active & (gaps > f.radius)
-        if free.any():
+        free = [t for t in active if gaps[t] > radius]
+        if free:
             steps[free] = step
-            active &= ~free
-            for t in np.flatnonzero(free):
+            active = [t for t in active if t not in free]
+            for t in free:
                 space.remove(bodies[t], *bodies[t].shapes)
-            if not active.any():
+            if not active:
                 break
     return PhysicsResult(steps=steps, max_steps=int(s.max_steps))
+
+
+#: The rigid bodies of the objects simulated last (their grasps share one): key -> body.
+_BODIES: dict[bytes, tuple[list[list[tuple[float, float]]], float]] = {}
+
+
+def _rigid_body(pieces: list[np.ndarray], centroid: np.ndarray, mass: float):
+    """The pieces about the centroid as pymunk takes them (lists of (x, y) float tuples) and the
+    body's moment of inertia: the same for every grasp of an object, so computed once."""
+    import pymunk
+
+    key = b"".join(p.tobytes() + b"|" for p in pieces) + np.asarray(centroid).tobytes() + \
+        np.float64(mass).tobytes()
+    body = _BODIES.get(key)
+    if body is None:
+        local = [np.ascontiguousarray(p - centroid) for p in pieces]
+        area = sum(abs(_area(p)) for p in local)
+        moment = sum(pymunk.moment_for_poly(mass * abs(_area(p)) / area, [tuple(q) for q in p])
+                     for p in local)
+        if len(_BODIES) >= 16:
+            _BODIES.clear()
+        body = _BODIES[key] = ([[tuple(q) for q in p.tolist()] for p in local], moment)
+    return body
 
 
 def _area(p: np.ndarray) -> float:

@@ -37,6 +37,7 @@ DEFAULTS: dict = {
     "seed": 0,
     "fingers": {"radius": 0.0, "clearance": 0.5},
     "resolution_fraction": 0.5,
+    "thickness_floor": 0.05,
     "planning": {
         "planner": "RRT", "queries": 4, "budget": 300, "goal_bias": 0.05, "range": None,
         "shortcut": True, "prm_neighbours": 10, "prm_goal_samples": 4,
@@ -94,6 +95,7 @@ def check_section(section: dict) -> dict:
     _int(s["seed"], "seed", 0)
     check_fingers(s["fingers"]["radius"], s["fingers"]["clearance"])
     _number(s["resolution_fraction"], "resolution_fraction", 0.0, 1.0, open_low=True)
+    _number(s["thickness_floor"], "thickness_floor", 0.0, 1.0)
     p = s["planning"]
     if p["planner"] not in PLANNERS:
         raise UserError(f"cage.planning.planner={p['planner']!r}: unknown planner (choose from: "

@@ -127,7 +127,8 @@ def compute_object(section: dict, name: str, contacts: dict | None = None,
     t0 = time.perf_counter()
     obj2d = load_object(name, features)
     c = contact_points(obj2d.vertices, contacts["n"], contacts["offset"], name=name)
-    obj = CageObject.from_vertices(name, obj2d.vertices, s["resolution_fraction"])
+    obj = CageObject.from_vertices(name, obj2d.vertices, s["resolution_fraction"],
+                                   s["thickness_floor"])
     pieces = convex_pieces(obj.vertices, s["physics"]["decomposition_tolerance"] * obj.radius)
     i, j = grasps if grasps is not None else grasp_selection(c.n, s["grasps"], s["seed"], name)
     radius, clearance = check_fingers(s["fingers"]["radius"], s["fingers"]["clearance"])
@@ -276,7 +277,8 @@ def score_fingers(section: dict | None, name: str, vertices: np.ndarray, fingers
     :func:`evaluate_formation`
     """
     s = check_section(section)
-    obj = CageObject.from_vertices(name, vertices, s["resolution_fraction"])
+    obj = CageObject.from_vertices(name, vertices, s["resolution_fraction"],
+                                   s["thickness_floor"])
     pieces = convex_pieces(obj.vertices, s["physics"]["decomposition_tolerance"] * obj.radius)
     f = Formation.from_fingers(obj, fingers, float(s["fingers"]["radius"]))
     r = evaluate_formation(f, s, pieces, seed)
