@@ -2,6 +2,8 @@
 
 import logging
 
+import numpy as np
+
 import pytest
 
 from icrcage.cli import main as icrcage_main
@@ -72,3 +74,67 @@ def test_mesh_stage_logs_each_slow_step(tmp_path, caplog):
              "scan: measuring", "scan: wrote"]
     first = [next((k for k, ln in enumerate(lines) if ln.startswith(s)), None) for s in steps]
     assert None not in first and first == sorted(first), lines
+
+
+# ---- silhouettes: huge images --------------------------------------------------------------
+
+
+def png_header_only(path, width, height):
+    """A PNG whose header says width x height (8-bit gray) and that has no pixel data."""
+    import struct
+    import zlib
+
+    def chunk(kind, data):
+        return (struct.pack(">I", len(data)) + kind + data
+                + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IEND", b""))
+    return path
+
+
+def test_a_huge_silhouette_is_refused_from_its_header(tmp_path):
+    from icrcage.errors import UserError
+    from icrcage.grasp2d.silhouettes import load_silhouettes
+
+    image = png_header_only(tmp_path / "huge.png", 30000, 30000)
+    cfg = {"skimage": [], "folders": [str(tmp_path)]}
+    with pytest.raises(UserError, match=rf"^{image}: 30000 x 30000 pixels, more than "
+                                        r"features.silhouettes.max_pixels=400000000"):
+        load_silhouettes(cfg)
+
+
+def test_a_large_silhouette_is_downscaled_before_its_contour(tmp_path):
+    """A 4000 x 4000 disk: traced from a 1000-pixel image; numpy's peak stays below two bytes a
+    pixel of the file's image (a float64 copy of the full image alone would be eight)."""
+    import tracemalloc
+
+    import cv2
+
+    from icrcage.grasp2d.silhouettes import load_silhouettes
+
+    side = 4000
+    pixels = np.zeros((side, side), np.uint8)
+    cv2.circle(pixels, (side // 2, side // 2), side // 3, 255, -1)
+    cv2.imwrite(str(tmp_path / "disk.png"), pixels)
+    del pixels
+    cfg = {"skimage": [], "folders": [str(tmp_path)], "max_side": 1000}
+    tracemalloc.start()
+    try:
+        (disk,) = load_silhouettes(cfg)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert disk.extra["contour_image_shape"] == [1000, 1000]
+    assert peak < 2 * side * side, f"peak {peak / 2**20:.0f} MiB"
+    v = np.asarray(disk.vertices)
+    area = 0.5 * abs(np.dot(v[:, 0], np.roll(v[:, 1], 1)) - np.dot(v[:, 1], np.roll(v[:, 0], 1)))
+    assert area == pytest.approx(np.pi * 20.0**2, rel=0.01)  # a disk of diameter size=40
+
+
+def test_bad_limits_are_one_line():
+    from icrcage.errors import UserError
+    from icrcage.grasp2d.silhouettes import silhouette_sources
+
+    with pytest.raises(UserError, match=r"features.silhouettes.max_side=0: expected an integer"):
+        silhouette_sources({"skimage": ["horse"], "max_side": 0})

@@ -23,6 +23,8 @@ silhouettes:
     resample_px: 1.0          # arc-length resampling step
     sigma_px: 2.0             # circular Gaussian along the contour
     simplify_px: 0.25         # Douglas-Peucker tolerance afterwards
+  max_side: 2048              # longer sides are downscaled to this before the contour is traced
+  max_pixels: 400000000       # larger images (from their header) are refused before decoding
 contacts:
   n: 100                      # contact points per object (thesis: 100 -> 4,950 grasps)
   offset: 0.5                 # contact 0 at half a spacing after vertex 0

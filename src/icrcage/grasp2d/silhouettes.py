@@ -12,20 +12,24 @@ As in the thesis, the outline comes from OpenCV's ``findContours``. Sources:
 Foreground: the image is scaled to [0, 1] and split at ``threshold``; the side that covers most of
 the image border is the background, so white-on-black and black-on-white both work. Only the outer
 contour of the largest shape is kept: several disconnected shapes log a warning naming the object,
-holes are ignored (an object is a simple polygon), an image without a shape is a UserError.
+holes are dropped with a warning (an object is a simple polygon), an image without a shape is a
+UserError.
 
 The raw contour runs through the centres of boundary pixels: a staircase, the "zig-zag contours"
 the thesis blames for its poor results on curvy unknown objects (its normals jump by 90 degrees
 from one pixel to the next). With ``smoothing.enabled`` (default) the contour is resampled by arc
 length every ``resample_px`` pixels, smoothed along itself by a circular Gaussian of
 ``sigma_px`` pixels, and simplified (Douglas-Peucker, ``simplify_px``); the raw polygon is kept for
-the comparison figure (:func:`icrcage.grasp2d.figures.smoothing_figure`). Finally the polygon is
+the comparison figure (:func:`icrcage.grasp2d.figures.smoothing_figure`). Images larger than
+``max_pixels`` are refused from their header, before decoding; images with a side longer than
+``max_side`` pixels are downscaled first (the outline is resampled anyway). Finally the polygon is
 centred on its bounding box, the image's y axis turned upward (so the shape is not mirrored) and
 scaled so that its longer side is ``size`` units.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 from pathlib import Path
 
@@ -48,26 +52,95 @@ DEFAULT_SILHOUETTES = {
     "threshold": 0.5,
     "size": 40.0,
     "smoothing": {"enabled": True, "resample_px": 1.0, "sigma_px": 2.0, "simplify_px": 0.25},
+    "max_side": 2048,
+    "max_pixels": 400_000_000,
 }
 
 
-def read_image(path: Path) -> np.ndarray:
-    """A grayscale image as a 2D array (OpenCV, Pillow as a fallback for formats it lacks)."""
+def _limit(cfg: dict, key: str) -> int:
+    value = cfg.get(key, DEFAULT_SILHOUETTES[key])
+    if isinstance(value, bool) or not isinstance(value, int) or value < 16:
+        raise UserError(f"features.silhouettes.{key}={value!r}: expected an integer >= 16")
+    return value
+
+
+@contextlib.contextmanager
+def _pillow_limit(max_pixels: int | None):
+    """Pillow's decompression-bomb limit set to ``max_pixels`` (None: off) for a block: this
+    module applies its own limit, from the header, with a message naming the config key."""
+    from PIL import Image
+
+    saved = Image.MAX_IMAGE_PIXELS
+    Image.MAX_IMAGE_PIXELS = max_pixels
+    try:
+        yield Image
+    finally:
+        Image.MAX_IMAGE_PIXELS = saved
+
+
+def image_size(path: Path) -> tuple[int, int] | None:
+    """(width, height) from an image file's header, without decoding it (None: not known)."""
+    try:
+        with _pillow_limit(None) as Image, Image.open(path) as im:
+            return int(im.size[0]), int(im.size[1])
+    except Exception:  # not an image Pillow knows: cv2 decides below
+        return None
+
+
+def downscale(name: str, image: np.ndarray, max_side: int) -> np.ndarray:
+    """``image`` shrunk (area averaging) so that its longer side is at most ``max_side`` pixels.
+
+    The outline is resampled along its length anyway, so a finer image only costs memory: a
+    20000 x 20000 silhouette as float64 alone is 3.2 GB.
+
+    Returns
+    -------
+    image : (h', w') array, the dtype of ``image`` (the same array when already small enough)
+    """
+    h, w = image.shape[:2]
+    if max(h, w) <= max_side:
+        return image
+    import cv2
+
+    scale = max_side / max(h, w)
+    size = (max(1, round(w * scale)), max(1, round(h * scale)))
+    if image.dtype == bool:
+        image = image.astype(np.uint8) * 255
+    small = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+    log.info("%s: %d x %d image downscaled to %d x %d (features.silhouettes.max_side=%d)", name,
+             w, h, size[0], size[1], max_side)
+    return small
+
+
+def read_image(path: Path, max_side: int | None = None,
+               max_pixels: int | None = None) -> np.ndarray:
+    """A grayscale image as a 2D array (OpenCV, Pillow as a fallback for formats it lacks).
+
+    An image of more than ``max_pixels`` pixels (from its header) is refused before it is
+    decoded; one with a side longer than ``max_side`` is downscaled right after decoding (one
+    byte per pixel), before anything else holds a copy. None: the defaults of
+    :data:`DEFAULT_SILHOUETTES`.
+    """
     import cv2
 
     path = Path(path)
     if not path.is_file():
         raise UserError(f"{path}: no such image file")
+    limits = {"max_side": max_side, "max_pixels": max_pixels}
+    limits = {k: _limit({k: v} if v is not None else {}, k) for k, v in limits.items()}
+    size = image_size(path)
+    if size is not None and size[0] * size[1] > limits["max_pixels"]:
+        raise UserError(f"{path}: {size[0]} x {size[1]} pixels, more than "
+                        f"features.silhouettes.max_pixels={limits['max_pixels']} (downscale the "
+                        "image, or raise the limit)")
     img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
     if img is None:
         try:
-            from PIL import Image
-
-            with Image.open(path) as im:
+            with _pillow_limit(limits["max_pixels"]) as Image, Image.open(path) as im:
                 img = np.asarray(im.convert("L"))
         except Exception as exc:  # Pillow raises many kinds of errors on bad files
             raise UserError(f"{path}: cannot read the image ({type(exc).__name__})") from None
-    return np.asarray(img)
+    return downscale(str(path), np.asarray(img), limits["max_side"])
 
 
 def foreground_mask(name: str, image: np.ndarray, threshold: float = 0.5) -> np.ndarray:
@@ -195,13 +268,16 @@ def silhouette_object(name: str, image: np.ndarray, cfg: dict | None = None,
     cfg = {**DEFAULT_SILHOUETTES, **(cfg or {})}
     smoothing = {**DEFAULT_SILHOUETTES["smoothing"], **(cfg.get("smoothing") or {})}
     label = f"{name} ({source})" if source else name
+    shape = [int(x) for x in np.asarray(image).shape[:2]]
+    image = downscale(label, np.asarray(image), _limit(cfg, "max_side"))
     mask = foreground_mask(label, image, cfg["threshold"])
     contour, shapes, holes, kept = outer_contours(label, mask)
     if shapes > 1:
         log.warning("%s: %d disconnected shapes in the image; keeping the largest (%.1f%% of the "
                     "foreground)", label, shapes, 100.0 * kept)
-    if holes:
-        log.info("%s: ignoring %d hole(s): an object is a simple polygon", label, holes)
+    if holes:  # a change of the shape the user gave: a warning
+        log.warning("%s: %d hole(s) in the shape dropped: an object is a simple polygon", label,
+                    holes)
     # Image rows grow downward: flip y so that the object is not mirrored.
     raw = contour * np.array([1.0, -1.0])
     if len(np.unique(raw, axis=0)) < 3:
@@ -220,7 +296,7 @@ def silhouette_object(name: str, image: np.ndarray, cfg: dict | None = None,
     raw_v = check_polygon(label, (raw - centre) * scale)
     vertices = check_polygon(label, (poly - centre) * scale)
     extra = {
-        "image_shape": [int(x) for x in np.asarray(image).shape[:2]],
+        "image_shape": shape, "contour_image_shape": [int(x) for x in image.shape[:2]],
         "shapes": int(shapes), "holes": int(holes), "scale_units_per_px": scale,
         "raw_vertices": raw_v, "smoothing": dict(smoothing),
     }
@@ -263,6 +339,7 @@ def silhouette_sources(cfg: dict | None) -> list[tuple[str, str, object]]:
       ``loader()`` returns the image array.
     """
     cfg = {**DEFAULT_SILHOUETTES, **(cfg or {})}
+    _limit(cfg, "max_side"), _limit(cfg, "max_pixels")  # a bad value: one line, up front
     out: list[tuple[str, str, object]] = []
     for item in cfg.get("skimage") or []:
         item = str(item)
@@ -293,7 +370,7 @@ def silhouette_sources(cfg: dict | None) -> list[tuple[str, str, object]]:
         if not files:
             raise UserError(f"{folder}: no image files ({', '.join(IMAGE_SUFFIXES)})")
         for path in files:
-            out.append((path.stem, str(path), _file_loader(path)))
+            out.append((path.stem, str(path), _file_loader(path, cfg)))
     return out
 
 
@@ -309,8 +386,8 @@ def _skimage_loader(item: str):
     return load
 
 
-def _file_loader(path: Path):
-    return lambda: read_image(path)
+def _file_loader(path: Path, cfg: dict):
+    return lambda: read_image(path, _limit(cfg, "max_side"), _limit(cfg, "max_pixels"))
 
 
 def load_silhouettes(cfg: dict | None) -> list[Object2D]:

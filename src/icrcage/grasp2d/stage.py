@@ -48,6 +48,8 @@ DEFAULTS: dict = {
         "threshold": 0.5,
         "size": 40.0,
         "smoothing": {"enabled": True, "resample_px": 1.0, "sigma_px": 2.0, "simplify_px": 0.25},
+        "max_side": 2048,
+        "max_pixels": 400_000_000,
     },
     "contacts": {"n": 100, "offset": 0.5},
     "theta_deg": 20.0,

@@ -80,6 +80,7 @@ def run(mesh: str, theta: float, backend: str = "cpu", threads: int | None = Non
     vertices, faces = load_mesh(mesh)
     if on_host:
         check_host_memory(len(faces), backend, str(mesh))
+    _warn_duplicates(mesh, faces)
     try:
         elements = from_mesh(vertices, faces)
     except UserError as exc:
@@ -113,6 +114,18 @@ def run(mesh: str, theta: float, backend: str = "cpu", threads: int | None = Non
     if track:
         _track(summary, out)
     return summary
+
+
+def _warn_duplicates(mesh: str, faces) -> None:
+    """Warn about faces on the same three vertices as an earlier one: the mesh is used as given
+    (face order is the output's), so they stay, and each one counts in the regions' sizes."""
+    from ..mesh.clean import drop_duplicate_faces
+
+    _, duplicates = drop_duplicate_faces(faces)
+    if duplicates:
+        log.warning("%s: %d duplicated face(s) (the same three vertices as an earlier face) "
+                    "each count as a contact element, so regions grow by them; `icrcage mesh` "
+                    "drops them", mesh, duplicates)
 
 
 def _runs_on_host(backend: str) -> bool:

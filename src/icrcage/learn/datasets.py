@@ -128,11 +128,23 @@ def feature_columns(table) -> list[str]:
 
 
 def select_features(table, rows: np.ndarray, name: str = "") -> tuple[list[str], list[str]]:
-    """The feature columns without NaN on ``rows`` (used) and those left out; logs the latter."""
+    """The feature columns without NaN on ``rows`` (used) and those left out; logs the latter.
+
+    A column NaN on every row (a feature not computed: f_pc without the cage stage) is left out
+    with an INFO line; one NaN on only some rows is a WARNING naming them, since a few bad
+    values then drop the feature for the whole dataset.
+    """
     used, left_out = [], []
     for c in feature_columns(table):
         values = table[c].to_numpy(dtype=np.float64)[rows]
-        (used if np.isfinite(values).all() else left_out).append(c)
+        finite = np.isfinite(values)
+        (used if finite.all() else left_out).append(c)
+        if not finite.all() and finite.any():
+            bad = np.asarray(rows)[~finite]
+            named = ", ".join(f"{o} ({i}, {j})" for o, i, j in table[["object", "i", "j"]]
+                              .iloc[bad[:5]].itertuples(index=False, name=None))
+            log.warning("learn: dataset %s leaves out %s: NaN on %d of its %d rows (%s%s)", name,
+                        c, len(bad), len(rows), named, ", ..." if len(bad) > 5 else "")
     if left_out:
         log.info("learn: dataset %s leaves out %s (NaN on some of its %d rows)", name,
                  ", ".join(left_out), len(rows))
