@@ -190,10 +190,11 @@ def test_icr_a_second_set_replaces_the_first(sphere_s, tmp_path, capsys):
     assert q.shape == (320,)
 
 
-def test_mesh_stage_on_a_full_disk(tmp_path, capsys, disk_full_after):
+def test_mesh_stage_on_a_full_disk(tmp_path, capsys, disk_full_after, monkeypatch):
     """The mesh stage's .json and .ply are one set: neither appears when the second fails."""
     from icrcage.mesh.cli import main as mesh_main
 
+    monkeypatch.setenv("ICRCAGE_TRACKING", "0")
     disk_full_after(1)
     code = mesh_main(["object=sphere_s", f"out={tmp_path}", "experiment=quick", "-q"])
     err = capsys.readouterr().err
@@ -201,3 +202,31 @@ def test_mesh_stage_on_a_full_disk(tmp_path, capsys, disk_full_after):
     assert error_lines(err) == [f"error: {tmp_path / 'sphere_s.ply'}: cannot write "
                                 "(no space left on device)"]
     assert files_in(tmp_path) == {}
+
+
+def test_learn_cv_on_a_full_disk_keeps_the_old_set(tmp_path, disk_full_after):
+    """run_cv's cv.json, oof.parquet and models.pt: a failed second run leaves the first's."""
+    from icrcage.learn import stage
+
+    rng = np.random.default_rng(0)
+    n = 60
+    table = pd.DataFrame({"object": ["a"] * n, "kind": ["known"] * n, "i": np.arange(n),
+                          "j": np.arange(n) + 1})
+    for f in ("f_fc", "f_lm", "f_oc"):
+        table[f] = rng.uniform(0, 1, n)
+    table["label_D_S"] = np.clip(0.6 * table["f_lm"] + 0.3 * table["f_oc"], 0, 1)
+    path = tmp_path / "features.parquet"
+    table.to_parquet(path)
+    section = {"structures": ["N_t1"], "best": "N_t1", "folds": 2, "seed": 0,
+               "out_dir": str(tmp_path / "learn"),
+               "train": {"generations": 2, "population": 4, "iterations": 5, "fitness_rows": 32}}
+    features = {"labels": {"synthetic": True, "files": []}}
+    stage.run_cv(section, features, path, "D_S", "N_t1", tracking={"enabled": False})
+    folder = stage.cv_dir(section, "D_S", "N_t1")
+    before = files_in(folder)
+    assert sorted(before) == ["cv.json", "models.pt", "oof.parquet"]
+    disk_full_after(2)
+    with pytest.raises(UserError, match="cv.json: cannot write"):
+        stage.run_cv({**section, "seed": 1}, features, path, "D_S", "N_t1",
+                     tracking={"enabled": False})
+    assert files_in(folder) == before
