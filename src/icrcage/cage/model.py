@@ -204,18 +204,28 @@ def motion_steps(x1, y1, t1, x2, y2, t2, rho_max, resolution):
 
 @nb.njit(cache=True)
 def motion_valid(x1, y1, t1, x2, y2, t2, rel, cx, cy, poly, r2, rho_max, resolution):
-    """Whether the motion s1 -> s2 is collision-free (s1 assumed valid); see the module docs."""
+    """Whether the motion s1 -> s2 is collision-free (s1 assumed valid); see the module docs.
+
+    A finger's sub-step whose padded bounding box misses O's bounding box is clear without a
+    look at O's edges (the same answer: every edge, and the inside of O, lie in O's box)."""
     n = motion_steps(x1, y1, t1, x2, y2, t2, rho_max, resolution)
     dt = _wrap(t2 - t1)
     f = rel.shape[0]
     a = np.empty((f, 2))
     b = np.empty((f, 2))
+    olox, oloy = poly[:, 0].min(), poly[:, 1].min()
+    ohix, ohiy = poly[:, 0].max(), poly[:, 1].max()
     _place(rel, cx, cy, x1, y1, t1, a)
     for i in range(1, n + 1):
         u = i / n
         _place(rel, cx, cy, x1 + u * (x2 - x1), y1 + u * (y2 - y1), t1 + u * dt, b)
         for k in range(f):
-            if not _segment_clear(a[k, 0], a[k, 1], b[k, 0], b[k, 1], poly, r2):
+            ax, ay, bx, by = a[k, 0], a[k, 1], b[k, 0], b[k, 1]
+            pad = _box_pad(r2, ax, ay, bx, by)
+            if (max(ax, bx) + pad < olox or min(ax, bx) - pad > ohix
+                    or max(ay, by) + pad < oloy or min(ay, by) - pad > ohiy):
+                continue
+            if not _segment_clear(ax, ay, bx, by, poly, r2):
                 return False
         for k in range(f):
             a[k, 0] = b[k, 0]

@@ -130,35 +130,72 @@ def simulate(f: Formation, pieces: list[np.ndarray], settings: PhysicsSettings,
     centroid = obj.centroid
     mass = 1.0
     local, moment = _rigid_body(pieces, centroid, mass)
-    bodies = []
-    for t in range(m):
-        body = pymunk.Body(mass, moment)
-        body.position = (float(centroid[0] + t * spacing), float(centroid[1]))
-        shapes = [pymunk.Poly(body, p) for p in local]
-        for sh in shapes:
-            sh.friction = s.friction
-            sh.elasticity = s.elasticity
-        space.add(body, *shapes)
-        for p in f.fingers:
-            c = pymunk.Circle(space.static_body, finger_r, (float(p[0] + t * spacing), float(p[1])))
-            c.friction = s.friction
-            c.elasticity = s.elasticity
-            space.add(c)
-        bodies.append(body)
-    hull_local = np.ascontiguousarray(obj.hull - centroid)
+    # Shapes and the step loop go to chipmunk (pymunk's cffi library) directly: the calls that
+    # pymunk.Poly / Circle, their friction and elasticity, Space.add and Space.remove,
+    # Body.position and angle, apply_impulse_at_local_point, angular_velocity and Space.step
+    # make, in the same order, without their Python wrappers (most of the simulation's time):
+    # the same trials, bit for bit (tests/test_cage_speed.py against pymunk's own API).
+    # Space.step's extra work is for callbacks; there are none. The shapes are freed here.
+    from pymunk._chipmunk import lib
+
+    space_ptr = space._space
+    static_ptr = space.static_body._body
+    identity = pymunk.Transform.identity()
+    friction, elasticity = float(s.friction), float(s.elasticity)
+    bodies, handles, body_shapes, finger_shapes = [], [], [], []
+
+    def new_shape(sh):
+        lib.cpShapeSetFriction(sh, friction)
+        lib.cpShapeSetElasticity(sh, elasticity)
+        return sh
+
+    try:
+        for t in range(m):
+            body = pymunk.Body(mass, moment)
+            body.position = (float(centroid[0] + t * spacing), float(centroid[1]))
+            polys = [new_shape(lib.cpPolyShapeNew(body._body, len(p), p, identity, 0.0))
+                     for p in local]
+            space.add(body)
+            for sh in polys:
+                lib.cpSpaceAddShape(space_ptr, sh)
+            for p in f.fingers:
+                c = new_shape(lib.cpCircleShapeNew(static_ptr, finger_r,
+                                                   (float(p[0] + t * spacing), float(p[1]))))
+                lib.cpSpaceAddShape(space_ptr, c)
+                finger_shapes.append(c)
+            bodies.append(body)
+            handles.append(body._body)
+            body_shapes.append(polys)
+        steps = _trials(space, handles, f, s, rng, mass, spacing, lib,
+                        lambda t: _remove_trial(space, bodies[t], body_shapes[t], lib))
+    finally:
+        for sh in [*(sh for polys in body_shapes for sh in polys), *finger_shapes]:
+            if lib.cpSpaceContainsShape(space_ptr, sh):
+                lib.cpSpaceRemoveShape(space_ptr, sh)
+            lib.cpShapeFree(sh)
+    return PhysicsResult(steps=steps, max_steps=int(s.max_steps))
+
+
+def _remove_trial(space, body, shapes, lib) -> None:
+    """Take an escaped trial's body and shapes out of the space (as Space.remove(body, *shapes))."""
+    space.remove(body)
+    for sh in shapes:
+        lib.cpSpaceRemoveShape(space._space, sh)
+
+
+def _trials(space, handles, f: Formation, s: PhysicsSettings, rng, mass: float, spacing: float,
+            lib, remove) -> np.ndarray:
+    """Step the trials' space until every trial escaped or ``max_steps``: (m,) int64 steps to
+    escape (``max_steps + 1`` where none); ``remove(t)`` takes trial t out when it escapes."""
+    m = len(handles)
+    obj = f.obj
+    hull_local = np.ascontiguousarray(obj.hull - obj.centroid)
     fingers_hull = np.ascontiguousarray(f.hull_rel + f.centre)
     steps = np.full(m, s.max_steps + 1, dtype=np.int64)
     pos = np.zeros((m, 2))
     ang = np.zeros(m)
-    speed = s.kick_speed * size
-    # The step loop calls chipmunk (pymunk's cffi library) directly: the same calls pymunk's
-    # Body.position, Body.angle, apply_impulse_at_local_point, angular_velocity and Space.step
-    # make, without their Python wrappers (the loop's cost): the same trials, bit for bit
-    # (tests/test_cage_estimators.py). Space.step's extra work is for callbacks; there are none.
-    from pymunk._chipmunk import lib
-
+    speed = s.kick_speed * obj.radius
     space_ptr = space._space
-    handles = [b._body for b in bodies]
     get_pos, get_angle = lib.cpBodyGetPosition, lib.cpBodyGetAngle
     get_w, set_w = lib.cpBodyGetAngularVelocity, lib.cpBodySetAngularVelocity
     impulse = lib.cpBodyApplyImpulseAtLocalPoint
@@ -189,10 +226,10 @@ def simulate(f: Formation, pieces: list[np.ndarray], settings: PhysicsSettings,
             steps[free] = step
             active = [t for t in active if t not in free]
             for t in free:
-                space.remove(bodies[t], *bodies[t].shapes)
+                remove(t)
             if not active:
                 break
-    return PhysicsResult(steps=steps, max_steps=int(s.max_steps))
+    return steps
 
 
 #: The rigid bodies of the objects simulated last (their grasps share one): key -> body.
