@@ -174,3 +174,29 @@ def test_cli_bad_value_is_one_line_before_any_output(tmp_path):
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert lines == ["error: physics.force=-1: must be > 0.0"], res.stderr
     assert not out.exists()
+
+
+@pytest.fixture(scope="module")
+def workflow_copy(tmp_path_factory):
+    from conftest import copy_workflow
+
+    return copy_workflow(tmp_path_factory.mktemp("physics-workflow"))
+
+
+@pytest.mark.parametrize("override,message", [
+    ("physics.noise=-0.1", "physics.noise=-0.1: must be >= 0.0"),
+    ("physics.trials=0", "physics.trials=0: must be an integer >= 1"),
+    ("physics.force=0", "physics.force=0: must be > 0.0"),
+    ("physics.density=0", "physics.density=0: must be > 0.0"),
+])
+def test_snakemake_stops_before_any_job(workflow_copy, override, message):
+    from conftest import workflow_env
+
+    res = subprocess.run([sys.executable, "-m", "snakemake", "-n", "--config",
+                          f"overrides=experiment=quick {override}"], cwd=workflow_copy,
+                         env=workflow_env(), capture_output=True, text=True, timeout=300)
+    assert res.returncode != 0
+    lines = [ln for ln in (res.stdout + res.stderr).splitlines()
+             if ln.strip() and not ln.startswith("Using workflow specific profile")]
+    assert lines == [f"error: {message}"], lines
+    assert not (workflow_copy / "results" / "physics").exists()

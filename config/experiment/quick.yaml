@@ -18,6 +18,9 @@ features:
 cage:                         # partial cages: 30 seeded grasps of the convex and the notched objects
   objects: [circle, square, hConcaveSmall, vConcaveSmall, horse]  # and a silhouette; diamond, ring: none
   grasps: 30
+physics:                      # physics labels D_P: 200 seeded grasps per object, 4 trials each
+  grasps: 200
+  trials: 4
 learn:                        # two structures, three folds, a few iterations (learning stage)
   structures: [N_t1, N_t5d]
   best: N_t5d

@@ -38,6 +38,8 @@ max_opening: null             # the hand's opening (object units): contacts fart
 labels:
   synthetic: true             # D_S of Appendix D (column label_D_S)
   files: []                   # user label CSVs object,i,j,label -> column label_<file stem>
+  physics: null               # folder of the physics stage's tables -> column label_D_P (null: none;
+                              # the workflow sets it when physics.enabled)
 out_dir: results/features
 objects_dir: results/objects2d
 figures_dir: results/figures

@@ -35,10 +35,13 @@ shake:
   check_every: 10           # steps between the "still held?" checks (lost trials stop early)
 decomposition_tolerance: 0.01  # convex pieces of the polygon (x R_O)
 out_dir: results/physics
+tables_dir: results/tables   # physics_correlations.{csv,md}: Spearman of every feature with D_P
 figures_dir: results/figures
 figures:
   enabled: true
   dpi: 100
   grasps: 3                 # grasps drawn (best, median, worst by D_P), a few trials each
   trials: 4
+correlations:
+  bins: 10                  # fig_dp_binned: D_P's mean per bin of f_pc and f_is
 progress_every: 500         # a progress line every this many grasps

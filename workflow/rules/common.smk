@@ -120,6 +120,7 @@ def final_outputs():
         *FEATURE_FILES["datasets"],
         *FEATURE_FILES["figures"],
         *cage_targets(),
+        *physics_targets(),
         *learn_targets(),
         *survey_targets(),
     ]
@@ -266,6 +267,32 @@ def features_cage_overrides():
     """Where the feature table reads f_pc: the cage tables' folder, or nowhere (f_pc NaN)."""
     folder = CAGE["out_dir"] if CAGE["enabled"] else None
     return icfg.to_overrides("features", {"cage_dir": folder})
+
+
+# ---- physics labels D_P (issue 13): icrcage.physics, rules in physics.smk --------------------
+
+
+from icrcage.physics import settings as physics_settings  # noqa: E402
+
+PHYSICS = icfg.stage(CFG, "physics")
+PHYSICS_ON = bool(PHYSICS["enabled"])
+# role -> files: tables (one per object of the feature table, or of physics.objects), figures
+PHYSICS_FILES = checked(physics_settings.output_files, PHYSICS, FEATURES)
+checked(physics_settings.check_objects, PHYSICS, FEATURES)
+# The feature table reads the labels (label_D_P) and the learning stage trains on D_P only when
+# the stage runs: features.labels.physics names the tables' folder (null: no D_P).
+FEATURES.setdefault("labels", {})["physics"] = PHYSICS["out_dir"] if PHYSICS_ON else None
+PHYSICS_CORRELATIONS = checked(physics_settings.correlation_files, PHYSICS) if PHYSICS_ON else []
+
+
+def physics_targets():
+    """Files of the physics stage that `rule all` asks for (tables, figures, correlations)."""
+    return [*PHYSICS_FILES["tables"], *PHYSICS_FILES["figures"], *PHYSICS_CORRELATIONS]
+
+
+def physics_overrides(wildcards):
+    """The physics section but its object list, and what the job needs of the features section."""
+    return physics_settings.job_overrides(PHYSICS, FEATURES, wildcards.object)
 
 
 # ---- learning grasp quality (thesis 4.5): icrcage.learn, rules in learn.smk -----------------

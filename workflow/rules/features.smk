@@ -2,6 +2,7 @@ rule features:
     input:
         FEATURE_INPUTS,
         cage=CAGE_FILES["tables"],
+        physics=PHYSICS_FILES["tables"],
     output:
         table=report(
             FEATURE_FILES["table"][0], caption="../report/features.rst", category="Chapter 4"

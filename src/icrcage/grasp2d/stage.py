@@ -59,7 +59,9 @@ DEFAULTS: dict = {
     "bbox": "oriented",
     "threads": 1,
     "max_opening": None,
-    "labels": {"synthetic": True, "files": []},
+    # physics: the physics stage's tables (<physics>/<object>.parquet, column label) -> label_D_P;
+    # None: no D_P. The workflow sets it when the physics stage is enabled.
+    "labels": {"synthetic": True, "files": [], "physics": None},
     # The partial-cage stage's tables (<cage_dir>/<object>.parquet, column score) -> f_pc;
     # None: f_pc is NaN. The workflow sets it when the cage stage is enabled.
     "cage_dir": None,
@@ -220,6 +222,13 @@ def build_table(section: dict | None = None, objects: list[Object2D] | None = No
         columns[f"label_{SYNTHETIC}"] = np.concatenate(ds_col)
         datasets[SYNTHETIC] = int(np.isfinite(columns[f"label_{SYNTHETIC}"]).sum())
     blocks = {obj.name: (k * m, n) for k, obj in enumerate(objects)}
+    if section["labels"].get("physics"):
+        from icrcage.physics.settings import DATASET as PHYSICS
+
+        columns[f"label_{PHYSICS}"] = partial_cage_column(
+            section["labels"]["physics"], objects, blocks, i, j, rows, column="label",
+            what="physics label table")
+        datasets[PHYSICS] = int(np.isfinite(columns[f"label_{PHYSICS}"]).sum())
     files = read_label_files(section["labels"].get("files") or [],
                              {obj.name: n for obj in objects})
     for name, labels in files.items():
@@ -241,12 +250,14 @@ def build_table(section: dict | None = None, objects: list[Object2D] | None = No
 
 
 def partial_cage_column(cage_dir, objects: list[Object2D], blocks: dict, i: np.ndarray,
-                        j: np.ndarray, rows: int) -> np.ndarray:
+                        j: np.ndarray, rows: int, column: str = "score",
+                        what: str = "partial-cage table") -> np.ndarray:
     """(rows,) float64 column f_pc: the partial-cage score of every grasp (thesis §3.1).
 
     Read from ``<cage_dir>/<object>.parquet`` (the cage stage's tables, columns ``i``, ``j``,
     ``score``) for each object that has one; NaN for grasps without a score (objects without a
-    table, grasps the table did not sample, ``cage_dir`` None).
+    table, grasps the table did not sample, ``cage_dir`` None). ``column``/``what``: another
+    per-object table's column (label_D_P: the physics stage's ``label``).
     """
     out = np.full(rows, np.nan)
     if not cage_dir:
@@ -261,17 +272,16 @@ def partial_cage_column(cage_dir, objects: list[Object2D], blocks: dict, i: np.n
         if not path.is_file():
             continue
         try:
-            cage = pd.read_parquet(path, columns=["i", "j", "score"])
+            cage = pd.read_parquet(path, columns=["i", "j", column])
         except Exception as exc:  # a damaged or foreign file
-            raise UserError(f"{path}: not a partial-cage table ({' '.join(str(exc).split())})") \
-                from None
+            raise UserError(f"{path}: not a {what} ({' '.join(str(exc).split())})") from None
         ci, cj = cage["i"].to_numpy(), cage["j"].to_numpy()
         if len(ci) and (min(ci.min(), cj.min()) < 0 or max(ci.max(), cj.max()) >= n):
             raise UserError(f"{path}: contact indices outside 0..{n - 1} (made with other "
                             "features.contacts?)")
         lo, hi = np.minimum(ci, cj), np.maximum(ci, cj)
         start, _ = blocks[obj.name]
-        out[start + index[lo, hi]] = cage["score"].to_numpy(dtype=np.float64)
+        out[start + index[lo, hi]] = cage[column].to_numpy(dtype=np.float64)
     return out
 
 
@@ -404,6 +414,10 @@ def check_section(section: dict) -> None:
     files = section["labels"].get("files")
     if not isinstance(files, (list, tuple)) or not all(isinstance(f, str) for f in files):
         raise UserError(f"features.labels.files={files!r}: expected a list of CSV paths")
+    physics = section["labels"].get("physics")
+    if physics is not None and not isinstance(physics, str):
+        raise UserError(f"features.labels.physics={physics!r}: expected null or a folder of "
+                        "<object>.parquet physics label tables")
     cage_dir = section.get("cage_dir")
     if cage_dir is not None and not isinstance(cage_dir, str):
         raise UserError(f"features.cage_dir={cage_dir!r}: expected null or a folder of "

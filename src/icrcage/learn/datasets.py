@@ -31,6 +31,8 @@ from icrcage.errors import UserError
 log = logging.getLogger("icrcage.learn")
 
 SYNTHETIC = "D_S"
+#: the physics-simulated labels (icrcage.physics.settings.DATASET)
+PHYSICS = "D_P"
 #: the eight features of thesis §4.4, then the ninth (partial cage), in Table 11's order of the issue
 THESIS_FEATURES = ("f_fc", "f_hfc", "f_lm", "f_a", "f_oc", "f_c", "f_is", "f_id")
 EXTRA_FEATURES = ("f_pc",)
@@ -59,7 +61,8 @@ def combination_name(stems) -> str:
 
 def dataset_list(features: dict, learn: dict) -> list[Dataset]:
     """Every dataset the stage trains on, from the features section (which label sources the table
-    has) and ``learn.datasets``: ``D_S`` (when synthetic labels are on), each user label file, and
+    has) and ``learn.datasets``: ``D_S`` (when synthetic labels are on), ``D_P`` (when
+    ``features.labels.physics`` names the physics tables), each user label file, and
     with ``learn.combinations`` every combination of two or more user files (cheap: no file read).
 
     ``learn.datasets`` (a list of names, or null for all) restricts the list.
@@ -71,6 +74,8 @@ def dataset_list(features: dict, learn: dict) -> list[Dataset]:
     out = []
     if labels.get("synthetic", True):
         out.append(Dataset(SYNTHETIC, (SYNTHETIC,)))
+    if labels.get("physics"):  # the physics stage's labels (features.labels.physics: its folder)
+        out.append(Dataset(PHYSICS, (PHYSICS,)))
     out += [Dataset(s, (s,)) for s in stems]
     if learn.get("combinations", True):
         for k in range(2, len(stems) + 1):

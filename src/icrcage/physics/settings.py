@@ -33,8 +33,10 @@ DEFAULTS: dict = {
               "check_every": 10},
     "decomposition_tolerance": 0.01,
     "out_dir": "results/physics",
+    "tables_dir": "results/tables",
     "figures_dir": "results/figures",
     "figures": {"enabled": True, "dpi": 100, "grasps": 3, "trials": 4},
+    "correlations": {"bins": 10},
     "progress_every": 500,
 }
 
@@ -108,6 +110,7 @@ def check_section(section: dict | None) -> dict:
     _number(s["decomposition_tolerance"], "decomposition_tolerance", 0.0, open_low=True)
     _int(s["figures"]["grasps"], "figures.grasps", 1)
     _int(s["figures"]["trials"], "figures.trials", 1)
+    _int(s["correlations"]["bins"], "correlations.bins", 2)
     _int(s["progress_every"], "progress_every", 1)
     return s
 
@@ -159,3 +162,51 @@ def output_files(section: dict | None, features: dict | None = None) -> dict[str
     out, figs = Path(s["out_dir"]), Path(s["figures_dir"])
     figures = [str(figs / f"fig_physics_{n}.png") for n in names] if s["figures"]["enabled"] else []
     return {"tables": [str(out / f"{n}.parquet") for n in names], "figures": figures}
+
+
+def check_objects(section: dict | None, features: dict | None) -> None:
+    """UserError (one line) naming every object of ``physics.objects`` that the feature table
+    does not hold (cheap: no image is read)."""
+    from icrcage.cage.sources import object_sources
+
+    s = merged(section)
+    if s["objects"] is None:
+        return
+    sources = object_sources(features)
+    missing = [n for n in s["objects"] if n not in sources]
+    if missing:
+        raise UserError(f"physics.objects: {', '.join(missing)} not among the known 2D objects or "
+                        f"silhouettes of the feature table ({', '.join(sources) or 'none'})")
+
+
+def correlation_files(section: dict | None) -> list[str]:
+    """The correlation table (CSV, Markdown) and its two figures (``physics correlations``)."""
+    s = merged(section)
+    tables = [str(Path(s["tables_dir"]) / f"physics_correlations.{e}") for e in ("csv", "md")]
+    figs = Path(s["figures_dir"])
+    figures = [str(figs / "fig_dp_correlations.png"), str(figs / "fig_dp_binned.png")]
+    return tables + (figures if s["figures"]["enabled"] else [])
+
+
+def job_overrides(section: dict, features: dict | None, name: str) -> list[str]:
+    """The command line of the physics job of ``name`` (Hydra overrides): the physics section
+    but its object list, and of the features section only what the job depends on — the
+    contacts, the friction angle and where the object comes from (the known object alone, or
+    the silhouettes' section), so that Snakemake reruns exactly the jobs a change concerns."""
+    from icrcage import config as icfg
+    from icrcage.cage.sources import is_silhouette
+    from icrcage.grasp2d.stage import merged as features_merged
+
+    f = features_merged(features)
+    unused = ("objects", "enabled", "tables_dir", "correlations")  # not read by an object's job
+    out = icfg.to_overrides("physics", {k: v for k, v in merged(section).items()
+                                        if k not in unused})
+    out += icfg.to_overrides("features.contacts", f["contacts"])
+    out += icfg.to_overrides("features", {"theta_deg": f["theta_deg"]})
+    if is_silhouette(name, f):
+        out += icfg.to_overrides("features", {"known": []})
+        out += icfg.to_overrides("features.silhouettes", f["silhouettes"])
+    else:
+        out += icfg.to_overrides("features", {"known": [name]})
+        out += icfg.to_overrides("features.silhouettes", {"skimage": [], "folders": []})
+    return out

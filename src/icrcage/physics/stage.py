@@ -101,24 +101,25 @@ def run_object(section: dict | None, name: str, features: dict | None = None,
                tracking: dict | None = None, params: dict | None = None) -> dict:
     """Compute one object's table and figure and write them (module docs); returns a summary."""
     from icrcage.grasp2d.stage import parquet_bytes
-    from icrcage.mesh.io import atomic_write
+    from icrcage.outputs import atomic_write, output_set
     from icrcage.tracking import stage_run
 
     s = check_section(section)
-    load_object(features, name)  # an unknown name fails before a run is opened
+    vertices = load_object(features, name).vertices  # an unknown name fails before a run opens
     with stage_run("physics", params=params or {**s, "object": name}, tracking=tracking,
                    run_name=f"physics-{name}") as run:
-        table, info = compute_object(s, name, features)
+        table, info = compute_object(s, name, features, vertices=vertices)
         out = Path(s["out_dir"]) / f"{name}.parquet"
         figures = []
-        if s["figures"]["enabled"]:
-            from .figures import trials_figure
+        with output_set():  # the figure and the table (last: the set's marker), or neither
+            if s["figures"]["enabled"]:
+                from .figures import trials_figure
 
-            t = time.perf_counter()
-            figures = [trials_figure(table, info, s, features,
-                                     Path(s["figures_dir"]) / f"fig_physics_{name}.png")]
-            info["timing_s"]["figures"] = time.perf_counter() - t
-        atomic_write(out, parquet_bytes(table))
+                t = time.perf_counter()
+                figures = [trials_figure(table, info, s, features,
+                                         Path(s["figures_dir"]) / f"fig_physics_{name}.png")]
+                info["timing_s"]["figures"] = time.perf_counter() - t
+            atomic_write(out, parquet_bytes(table))
         n = len(table)
         k = max(int(table["trials"].sum()), 1)
         metrics = {
