@@ -170,9 +170,11 @@ def run_correlations(section: dict | None, features: dict | None,
         written = [out / "physics_correlations.csv", out / "physics_correlations.md"]
         with output_set():
             atomic_write(written[0], frame.to_csv(index=False, lineterminator="\n"))
+            # the CSV's rows, then rho alone as a feature x objects grid
+            grid = markdown(wide.reset_index(), "rho by feature (rows) and objects (columns)")
             atomic_write(written[1], markdown(
-                wide.reset_index(), "Spearman's rho of each feature with the physics label D_P",
-                notes))
+                frame, "Spearman's rho of each feature with the physics label D_P", notes)
+                + "\n#" + grid)
             if s["figures"]["enabled"]:
                 figs = Path(s["figures_dir"])
                 written.append(correlation_figure(frame, figs / "fig_dp_correlations.png",
