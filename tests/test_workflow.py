@@ -372,6 +372,130 @@ def test_quick_outputs_hold_what_they_should(quick_run):
         assert rgb.std() > 5 and len(np.unique(packed)) > 8, png  # not blank, not one colour
 
 
+def _md_tables(text: str) -> list[list[list[str]]]:
+    """The Markdown tables of ``text``: rows of cells (header first, separator lines dropped)."""
+    tables, current = [], []
+    for line in [*text.splitlines(), ""]:
+        if line.startswith("|"):
+            cells = [c.strip() for c in line.strip().strip("|").split("|")]
+            if not all(re.fullmatch(r":?-+:?", c) for c in cells):
+                current.append(cells)
+        elif current:
+            tables.append(current)
+            current = []
+    return tables
+
+
+def _same_cell(shown: str, value: str) -> bool:
+    """A Markdown cell shows a CSV value: equal text, or the number rounded to the cell's digits."""
+    import math
+    from decimal import Decimal, InvalidOperation
+
+    if shown == value:
+        return True
+    try:
+        a, b = Decimal(shown), float(value)
+    except (InvalidOperation, ValueError):
+        return value in ("", "nan", "NaN") and shown in ("", "nan", "NaN", "n/a")
+    if math.isnan(b):
+        return a.is_nan()
+    return abs(float(a) - b) <= 0.5 * 10.0 ** a.as_tuple().exponent * (1 + 1e-9)
+
+
+def _markdown_shows_csv(csv_path: Path) -> None:
+    """The ``.md`` beside ``csv_path`` shows the CSV: a table whose columns are CSV columns (by name,
+    ignoring case and punctuation) with the same rows and values; a comparison's confusion matrix."""
+    with open(csv_path, newline="") as fh:
+        header, *body = list(csv.reader(line for line in fh if not line.startswith("#")))
+    tables = _md_tables(csv_path.with_suffix(".md").read_text())
+    if csv_path.name.startswith("compare_"):  # long CSV (kind, row, column, value), matrix in the md
+        matrix = tables[0]
+        want = {(r[3], r[4]): r[5] for r in body if r[2] == "confusion"}
+        got = {(row[0], c): v for row in matrix[1:] for c, v in zip(matrix[0][1:], row[1:])}
+        assert want and all(_same_cell(got.get(k, "?"), v) for k, v in want.items()), csv_path
+        return
+
+    def key(name: str) -> str:
+        return re.sub(r"[^a-z0-9]", "", name.lower())
+
+    index = {key(c): k for k, c in enumerate(header)}
+    shown = [t for t in tables if all(key(c) in index for c in t[0])]
+    assert shown, f"{csv_path.with_suffix('.md')}: no table of the CSV's columns"
+    table = shown[0]
+    assert len(table[0]) >= min(3, len(header)) and len(table) - 1 == len(body), csv_path
+    columns = [index[key(c)] for c in table[0]]
+    bad = [(header[c], cell, row[c]) for cells, row in zip(table[1:], body)
+           for c, cell in zip(columns, cells) if not _same_cell(cell, row[c])]
+    assert not bad, f"{csv_path.with_suffix('.md')}: {bad[:3]}"
+
+
+def _colours(path: Path) -> dict[str, int]:
+    from test_report_figures import colours  # the pixel classes of the figure tests
+
+    return colours(path)
+
+
+@pytest.mark.workflow
+def test_quick_outputs_hold_what_they_should(quick_run):
+    """Contents, where the tests above check that a file exists: every ICR summary (its mesh, theta,
+    back-end and threads; the same ICRs from every variant, as Table 2 reports them), every
+    table's Markdown (the CSV's rows and values), the object files (the contacts of the feature
+    table), and the figures (regions and hues drawn, no blank picture)."""
+    import json
+
+    import numpy as np
+    import pandas as pd
+    from matplotlib.image import imread
+
+    from icrcage import cluster
+
+    work, _ = quick_run
+    results = work / "results"
+    table2 = {(r["object"], r["theta_deg"]): r for r in csv.DictReader(
+        line for line in open(results / "tables" / "table2.csv") if not line.startswith("#"))}
+    for obj in ("sphere_s", "sphere_m", "banana"):
+        triangles = cluster.ply_faces(results / "meshes" / f"{obj}.ply")
+        for theta in (10, 20):
+            found = {}
+            for variant in ("cpu-t2", "cpu-t1", "reference-t1"):
+                s = json.loads((results / "icr" / obj / f"theta{theta}" / variant
+                                / "summary.json").read_text())
+                backend, threads = config.parse_variant(variant)
+                assert (s["n_triangles"], s["theta_deg"], s["backend"], s["threads"]) == (
+                    triangles, theta, backend, threads), (obj, theta, variant)
+                assert s["best"] is not None and s["levels"], (obj, theta, variant)
+                found[variant] = {k: s[k] for k in ("levels", "best", "saturated",
+                                                    "degenerate_triangles")}
+            assert found["cpu-t2"] == found["cpu-t1"] == found["reference-t1"], (obj, theta)
+            best, row = found["cpu-t2"]["best"], table2.get((obj, str(theta)))
+            if row is not None:  # Table 2: the spheres
+                assert (int(row["best_h"]), int(row["best_icr_size_1"]), int(row["best_icr_size_2"]),
+                        int(row["triangles"])) == (best["h"], best["n1"], best["n2"], triangles)
+    tables = sorted((results / "tables").glob("*.csv")) + [results / "features" / "datasets.csv"]
+    assert {"table1.csv", "table2.csv", "table6.csv", "table7.csv", "table11.csv",
+            "compare_D_S_vs_P_D_S.csv"} <= {p.name for p in tables}
+    for path in tables:
+        _markdown_shows_csv(path)
+    # the object files: the polygon and the contacts every row of the feature table was built on
+    features = pd.read_parquet(results / "features" / "features.parquet")
+    for obj, rows in features.groupby("object", sort=False):
+        data = json.loads((results / "objects2d" / f"{obj}.json").read_text())
+        assert data["name"] == obj and data["kind"] == rows["kind"].iloc[0] and data["area"] > 0
+        points = np.asarray(data["contacts"]["points"])
+        assert data["contacts"]["n"] == len(points) == 100 and len(data["vertices"]) >= 3
+        np.testing.assert_allclose(points[rows["i"]], rows[["pa_x", "pa_y"]], atol=1e-9)
+        np.testing.assert_allclose(points[rows["j"]], rows[["pb_x", "pb_y"]], atol=1e-9)
+    # the figures: ICR regions red and green, the hues of Figure 9, nothing blank
+    for obj in ("sphere_s", "sphere_m", "banana"):
+        fig8, fig9 = (_colours(results / "figures" / f"fig{n}_{obj}.png") for n in (8, 9))
+        assert fig8["red"] > 50 and fig8["green"] > 50, (obj, fig8)
+        assert min(fig9["red"], fig9["green"], fig9["blue"]) > 50, (obj, fig9)
+    for png in sorted((results / "figures").glob("*.png")):
+        rgb = (imread(png)[..., :3] * 255).astype(np.uint32)
+        packed = (rgb[..., 0] << 16) | (rgb[..., 1] << 8) | rgb[..., 2]
+        assert rgb.std() > 5 and len(np.unique(packed)) > 8, png  # not blank, not one colour
+
+
 @pytest.mark.workflow
 def test_quick_learn_outputs(quick_run):
     """Learning stage (thesis 4.5): Tables 6, 7, 11 and the comparison, Figures 17, 18 and the
