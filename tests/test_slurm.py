@@ -72,10 +72,11 @@ def read_table(path: Path) -> list[dict[str, str]]:
 
 
 def is_timing(column: str) -> bool:
-    """Measured times and what is computed from them (ms, speed-ups); the published ones are data."""
+    """Measured times and what is computed from them (a unit ``s`` or ``ms`` among the name's
+    words: ``reference_ms``, ``fit_s_mean``; speed-ups); the published ones are data."""
     if column.startswith("published_"):
         return False
-    return column.endswith(("_ms", "_s")) or column.startswith("speedup")
+    return bool({"s", "ms"} & set(column.split("_"))) or column.startswith("speedup")
 
 
 def jobs_by_rule(output: str) -> dict[str, str]:
@@ -291,14 +292,28 @@ def test_slurm_tables_equal_local(slurm_run, request):
     slurm_work, slurm_res = slurm_run
     # the local run only once Slurm is there (a session fixture named here would run first)
     local_work, local_res = request.getfixturevalue("quick_run")
-    for n in (1, 2):
-        name = f"results/tables/table{n}.csv"
+    # every table (Tables 1-2, 6, 7, 11, the comparisons, the dataset sizes, ...), timings aside
+    tables = sorted(p.relative_to(local_work) for p in (local_work / "results").rglob("*.csv")
+                    if "benchmarks" not in p.parts)
+    assert sorted(p.relative_to(slurm_work) for p in (slurm_work / "results").rglob("*.csv")
+                  if "benchmarks" not in p.parts) == tables
+    assert {"table1.csv", "table2.csv", "table6.csv", "table7.csv", "table11.csv",
+            "datasets.csv"} <= {p.name for p in tables}
+    for name in tables:
         got, want = read_table(slurm_work / name), read_table(local_work / name)
-        assert got and len(got) == len(want), name
+        assert len(got) == len(want), name
+        if not want:
+            continue
         columns = [c for c in want[0] if not is_timing(c)]
         assert set(got[0]) == set(want[0]), name
         assert [{c: r[c] for c in columns} for r in got] == \
             [{c: r[c] for c in columns} for r in want], name
+    # the feature table, every column (f_pc from the cage jobs included), bit for bit
+    import pandas as pd
+
+    feature_table = "results/features/features.parquet"
+    pd.testing.assert_frame_equal(pd.read_parquet(slurm_work / feature_table),
+                                  pd.read_parquet(local_work / feature_table), check_exact=True)
     # shown, not asserted: the overhead target is measured by benchmarks/slurm.py (median of
     # several pairs, alternating, on a quiet machine), never in a test. Here the Slurm run goes
     # first, so in a fresh clone it also pays numba's first compilations.
