@@ -43,11 +43,12 @@ PARTITION = "local"
 QUICK = "overrides=experiment=quick"
 #: the quick DAG: jobs submitted to Slurm per rule (tables: localrules; all: no command)
 #: jobs of the quick experiment submitted to Slurm, by rule ...
-REMOTE_JOBS = {"mesh": 3, "icr": 18, "figures": 3, "features": 1, "cage": 4, "learn_cv": 2,
-               "learn_ablation": 1, "learn_predict": 1, "learn_figures": 1}
+REMOTE_JOBS = {"mesh": 3, "icr": 18, "figures": 3, "features": 1, "cage": 4, "physics": 7,
+               "learn_cv": 3, "learn_ablation": 2, "learn_predict": 2, "learn_figures": 1}
 #: ... and their MLflow stage runs, by stage (every learn_* job is a "learn" run)
-REMOTE_RUNS = {"mesh": 3, "icr": 18, "figures": 3, "features": 1, "cage": 4, "learn": 5}
-LOCAL_RULES = {"tables", "learn_tables"}
+REMOTE_RUNS = {"mesh": 3, "icr": 18, "figures": 3, "features": 1, "cage": 4, "physics": 7,
+               "learn": 8}
+LOCAL_RULES = {"tables", "learn_tables", "physics_correlations"}
 SLURM_COMMANDS = ("sbatch", "squeue", "sinfo", "scancel", "scontrol", "sacct", "srun", "salloc",
                   "sacctmgr", "sshare", "sstat", "sprio", "sview", "strigger", "sattach", "sbcast",
                   "sreport", "sdiag", "scrontab", "sh5util")
@@ -128,7 +129,7 @@ def test_profile_resources_dry_run(tmp_path):
             assert f"slurm_partition={PARTITION}" in r, (rule, r)
     runtimes = {rule: {re.search(r"runtime=(\d+)", r)[1] for r in v} for rule, v in resources.items()}
     assert runtimes == {"mesh": {"20"}, "icr": {"120"}, "figures": {"10"}, "features": {"30"},
-                        "tables": {"60"}, "cage": {"30"}, "learn_cv": {"60"},
+                        "tables": {"60"}, "cage": {"30"}, "physics": {"30"}, "learn_cv": {"60"},
                         "learn_ablation": {"60"}, "learn_predict": {"30"}, "learn_tables": {"60"},
                         "learn_figures": {"15"}}
     for r in resources["icr"]:

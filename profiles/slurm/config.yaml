@@ -43,6 +43,8 @@ set-resources:
     runtime: 30
   cage:                        # one object's 4,950 grasps: minutes on one core (the ring ~4)
     runtime: 30
+  physics:                     # one object's 4,950 grasps x 16 trials: about a minute on one core
+    runtime: 30
   learn_cv:                    # one structure x 10 folds on D_S: minutes on one core
     runtime: 60
   learn_ablation:              # the best structure without one feature, 10 folds

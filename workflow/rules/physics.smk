@@ -6,6 +6,12 @@
 # D_P. See docs/physics.md.
 
 
+# physics_correlations only reads the feature table and draws: on a cluster it runs on the submit
+# host.
+localrules:
+    physics_correlations,
+
+
 rule physics:
     input:
         polygon=cage_polygon,
