@@ -200,3 +200,54 @@ def test_snakemake_stops_before_any_job(workflow_copy, override, message):
              if ln.strip() and not ln.startswith("Using workflow specific profile")]
     assert lines == [f"error: {message}"], lines
     assert not (workflow_copy / "results" / "physics").exists()
+
+
+# ---- the labels in the feature table, the correlations -----------------------------------------
+
+
+def test_feature_table_reads_the_labels(tmp_path):
+    """features.labels.physics: label_D_P is the physics table's label on its grasps, NaN
+    elsewhere; without it the table has no such column (D_S only)."""
+    import pandas as pd
+
+    from icrcage.grasp2d.stage import build_table, parquet_bytes
+
+    phys = labels((np.array([12, 3, 40]), np.array([62, 90, 88])), trials=2)
+    (tmp_path / "square.parquet").write_bytes(parquet_bytes(phys))
+    section = {"known": ["square", "circle"], "silhouettes": {"skimage": [], "folders": []},
+               "labels": {"physics": str(tmp_path)}}
+    table, info = build_table(section, progress=False)
+    got = table.loc[table["label_D_P"].notna(), ["object", "i", "j", "label_D_P"]]
+    want = phys[["object", "i", "j", "label"]].rename(columns={"label": "label_D_P"})
+    pd.testing.assert_frame_equal(got.sort_values(["i", "j"]).reset_index(drop=True),
+                                  want.sort_values(["i", "j"]).reset_index(drop=True),
+                                  check_dtype=False)
+    assert info["datasets"]["D_P"] == 3
+    plain, _ = build_table({**section, "labels": {}}, progress=False)
+    assert "label_D_P" not in plain.columns and "label_D_S" in plain.columns
+
+
+def test_correlations_are_spearman_per_kind():
+    import pandas as pd
+    from scipy.stats import spearmanr
+
+    from icrcage.physics.correlations import binned, correlation_table
+
+    rng = np.random.default_rng(0)
+    n = 60
+    y = rng.uniform(0, 1, n)
+    table = pd.DataFrame({"kind": ["known"] * 40 + ["unknown"] * 20,
+                          "f_fc": y + rng.normal(0, 0.3, n), "f_is": np.zeros(n),
+                          "f_pc": np.r_[rng.uniform(0, 1, 40), np.full(20, np.nan)],
+                          "label_D_P": y})
+    frame = correlation_table(table).set_index(["feature", "objects"])
+    assert frame.loc[("f_fc", "all"), "rho"] == pytest.approx(spearmanr(table["f_fc"], y)[0])
+    assert frame.loc[("f_fc", "silhouettes"), "rho"] == pytest.approx(
+        spearmanr(table["f_fc"][40:], y[40:])[0])
+    assert frame.loc[("f_pc", "all"), "grasps"] == 40
+    assert np.isnan(frame.loc[("f_pc", "silhouettes"), "rho"])   # no grasp
+    assert np.isnan(frame.loc[("f_is", "all"), "rho"])           # a constant feature
+    b = binned(table["f_fc"].to_numpy(), y, 4)
+    assert b["grasps"].sum() == n and len(b) == 4
+    inside = (table["f_fc"] >= b["lo"][0]) & (table["f_fc"] < b["hi"][0])
+    assert b["mean"][0] == pytest.approx(y[inside].mean())
