@@ -475,12 +475,14 @@ def test_quick_mlflow_runs(quick_run):
         assert c.list_artifacts(r.info.run_id), f"{r.info.run_name}: no artifacts"
     assert stages == {"mesh": 3, "icr": 18, "tables": 1, "figures": 3, "features": 1,
                       "cage": 4, "learn": sum(LEARN_QUICK.values()) - sum(SURVEY_JOBS.values()),
-                      "survey": sum(SURVEY_JOBS.values())}, stages
+                      "survey": sum(SURVEY_JOBS.values()),
+                      **({"physics": 7 + 1} if _PHYSICS_ON else {})}, stages  # + correlations
     # learning: one run per CV fold (3) of each cv/ablation job, nested under that job's run
     learn_cv = {r.info.run_id for r in children if r.data.tags.get("icrcage.learn.step")
                 in ("cv", "ablation")}
     folds = [r for r in runs if r.data.tags.get("mlflow.parentRunId") in learn_cv]
-    assert len(folds) == 3 * len(learn_cv) == 3 * 3
+    assert len(folds) == 3 * len(learn_cv) == 3 * (LEARN_QUICK["learn_cv"]
+                                                   + LEARN_QUICK["learn_ablation"])
     for r in folds:
         assert r.info.status == "FINISHED" and r.data.tags["icrcage.stage"] == "learn.fold"
         assert len(c.get_metric_history(r.info.run_id, "train_rmse")) == 20  # one per iteration
