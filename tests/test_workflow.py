@@ -387,7 +387,8 @@ def test_quick_learn_outputs(quick_run):
     assert list(t7["dataset"]) == ["D_S", "D_P"]  # D_P: the physics labels (issue 13)
     assert t7["published_correlation"].notna().tolist() == [True, False]
     t11 = pd.read_csv(results / "tables" / "table11.csv")
-    assert list(t11["feature"]) == ["f_lm"] and t11["change_pct"].notna().all()
+    assert list(t11["feature"]) == ["f_lm", "f_lm"] and t11["change_pct"].notna().all()
+    assert list(t11["dataset"]) == ["D_S", "D_P"]
     for name in ("table6", "table7", "table11", "compare_D_S_vs_P_D_S"):
         assert (results / "tables" / f"{name}.md").stat().st_size > 0
     pred = pd.read_parquet(results / "learn" / "predictions" / "D_S.parquet")
