@@ -143,6 +143,17 @@ def test_labels_are_deterministic_and_do_not_depend_on_the_job():
         assert alone.iloc[0].equals(a.iloc[k]), (alone, a.iloc[k])
 
 
+def test_defaults_mirror_the_config_file():
+    from pathlib import Path
+
+    import yaml
+
+    from icrcage.physics.settings import DEFAULTS
+
+    path = Path(__file__).resolve().parents[1] / "config" / "physics" / "default.yaml"
+    assert yaml.safe_load(path.read_text()) == DEFAULTS
+
+
 # ---- bad input --------------------------------------------------------------------------------
 
 
