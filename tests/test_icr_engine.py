@@ -222,9 +222,9 @@ def test_cpu_stable_set_equals_the_reference_pair_by_pair(banana_2k, theta):
     assert found[0] > 0 and found[1] > 0, found  # the sphere and the tube have pairs at any theta
 
 
-def test_transpose_kernel_matches_numpy():
+@pytest.mark.parametrize("n,union", [(200, False), (200, True), (130, True)])
+def test_transpose_kernel_matches_numpy(n, union):
     rng = np.random.default_rng(3)
-    n = 200
     w = (n + 63) // 64
     dense = rng.random((n, n)) < 0.05
     packed = np.packbits(np.pad(dense, ((0, 0), (0, 64 * w - n))), axis=1, bitorder="little")
@@ -236,9 +236,9 @@ def test_transpose_kernel_matches_numpy():
     out[:, 1] = np.uint64(12345)
     out_mask = np.zeros_like(mask)
     out_mask[:, 0] = np.uint64(0b10)
-    _kernels.transpose_bits(matrix, mask, out, out_mask, 2)
+    _kernels.transpose_bits(matrix, mask, out, out_mask, 2, union=union)
     back = np.unpackbits(out.view(np.uint8), axis=1, bitorder="little")[:, :n].astype(bool)
-    assert np.array_equal(back, dense.T)
+    assert np.array_equal(back, (dense.T | dense) if union else dense.T)
     # the new masks cover every non-zero word
     exact = np.zeros_like(mask)
     _kernels.row_masks(out, exact, 2)

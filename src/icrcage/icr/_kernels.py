@@ -260,6 +260,11 @@ def reference_update_a(a_ptr, a_word, a_bits, adj_ptr, adj_idx, w):
 # --------------------------------------------------------------------------------------------
 
 
+#: |D|^2 must exceed R^2 by this factor before the bounds use the angle delta = asin(R / |D|):
+#: spheres that (nearly) overlap are left to the exact tests.
+CLEAR = 1.0 + 1e-6
+
+
 @njit(inline="always", cache=True)
 def _centre_terms(a, normals, centres, g, g_centre, g_axis, d):
     """|D|^2, D . n_a and D . axis_g for D = centre of group ``g`` - centre of element ``a``."""
@@ -284,16 +289,16 @@ def _may_pass(a, normals, centres, radii, g, g_centre, g_radius, g_axis, g_cos_p
     if dot_n < g_cos_pair[g]:
         return False
     dist2, dot_a, dot_y = _centre_terms(a, normals, centres, g, g_centre, g_axis, d)
-    dist = np.sqrt(dist2)
     reach = radii[a] + g_radius[g]
-    if dist > reach * (1.0 + 1e-9):
-        sin_d = reach / dist
-        cos_d = np.sqrt(1.0 - sin_d * sin_d)
-        if abs(dot_a) < (cos_dir * cos_d - sin_dir * sin_d) * dist:
+    reach2 = reach * reach
+    if dist2 > reach2 * CLEAR:
+        # |D| cos(x + delta) = |D| cos x cos delta - |D| sin x sin delta, with |D| sin delta = R
+        # and |D| cos delta = sqrt(|D|^2 - R^2): one square root, no division
+        far = np.sqrt(dist2 - reach2)
+        if abs(dot_a) < cos_dir * far - sin_dir * reach:
             return False
         if g_cos_dir[g] > -1.5:
-            lim = g_cos_dir[g] * cos_d - g_sin_dir[g] * sin_d
-            if abs(dot_y) < lim * dist:
+            if abs(dot_y) < g_cos_dir[g] * far - g_sin_dir[g] * reach:
                 return False
     return True
 
@@ -306,17 +311,17 @@ def _accepts(dist2, dot_a, dot_y, reach, cos_acc, sin_acc, g_cos_acc, g_sin_acc)
     # s_a = seg . n_a and s_b = -seg . n_b take the signs of dot_a and -dot_y: they must agree
     if not dot_a * dot_y < 0.0:
         return False
-    dist = np.sqrt(dist2)
-    if not dist > reach * (1.0 + 1e-9):
+    reach2 = reach * reach
+    if not dist2 > reach2 * CLEAR:
         return False
-    sin_d = reach / dist
-    if sin_d >= sin_acc or sin_d >= g_sin_acc:
+    # sin delta = R / |D| must stay below sin theta'' and sin(theta'' - beta)
+    if reach2 >= sin_acc * sin_acc * dist2 or reach2 >= g_sin_acc * g_sin_acc * dist2:
         return False
-    cos_d = np.sqrt(1.0 - sin_d * sin_d)
-    # cos(x - delta) = cos x cos delta + sin x sin delta, x - delta in (0, pi / 2)
-    if abs(dot_a) <= (cos_acc * cos_d + sin_acc * sin_d) * dist:
+    # |D| cos(x - delta) = |D| cos x cos delta + |D| sin x sin delta, x - delta in (0, pi / 2)
+    far = np.sqrt(dist2 - reach2)
+    if abs(dot_a) <= cos_acc * far + sin_acc * reach:
         return False
-    return abs(dot_y) > (g_cos_acc * cos_d + g_sin_acc * sin_d) * dist
+    return abs(dot_y) > g_cos_acc * far + g_sin_acc * reach
 
 
 @njit(inline="always", cache=True)
@@ -331,12 +336,66 @@ def _must_pass(a, normals, centres, radii, g, g_centre, g_radius, g_axis, g_cos_
 
 
 @njit(inline="always", cache=True)
-def _pair_must_pass(a, b, normals, centres, radii, cos_acc, sin_acc, d):
-    """True when elements ``a`` and ``b`` pass whatever their points inside their bounding
-    spheres: :func:`_must_pass` with ``b`` as a group of one (no normal cone). Much cheaper than
-    the 9 vertex pairs of :func:`fc_elements` on the many clear-cut pairs."""
+def _pair_verdict(a, b, normals, centres, radii, cos_dir, sin_dir, cos_acc, sin_acc, d):
+    """The group tests of :func:`s0_upper_pruned` on one pair, ``b`` a group of one (no normal
+    cone), with their two bounding spheres: -1 when no pair of their points can pass (reject,
+    direction), 1 when every pair must (accept), 0 when only :func:`fc_elements` can tell. Much
+    cheaper than its 9 vertex pairs on the many clear-cut pairs: on a ~20k banana at 20 degrees,
+    19 of 20 pairs that reach the vertex test fail it."""
     dist2, dot_a, dot_b = _centre_terms(a, normals, centres, b, centres, normals, d)
-    return _accepts(dist2, dot_a, dot_b, radii[a] + radii[b], cos_acc, sin_acc, cos_acc, sin_acc)
+    reach = radii[a] + radii[b]
+    reach2 = reach * reach
+    if not dist2 > reach2 * CLEAR:
+        return 0
+    far = np.sqrt(dist2 - reach2)  # |D| cos delta, as in _may_pass
+    # |D| cos(theta' + delta): below it D is too far from +-n_a (or +-n_b) for any segment
+    lim = cos_dir * far - sin_dir * reach
+    if abs(dot_a) < lim or abs(dot_b) < lim:
+        return -1
+    if not dot_a * dot_b < 0.0 or reach2 >= sin_acc * sin_acc * dist2:
+        return 0
+    # |D| cos(theta'' - delta), theta'' - delta in (0, pi / 2)
+    acc = cos_acc * far + sin_acc * reach
+    if abs(dot_a) > acc and abs(dot_b) > acc:
+        return 1
+    return 0
+
+
+@njit(inline="always", cache=True)
+def _tile_may_pass(rg, blk, grp_centre, grp_radius, grp_axis, grp_cos_dir, grp_sin_dir,
+                   grp_pair_angle, grp_cos_pair2, grp_sin_pair2, blk_centre, blk_radius, blk_axis,
+                   blk_cos_dir, blk_sin_dir, blk_half, blk_cos_half, blk_sin_half, d):
+    """False when no pair of an element of row group ``rg`` and one of block ``blk`` can be in
+    S^0: the tests of :func:`_may_pass` with the row group's sphere and normal cone in place of
+    one element's (see s0_upper_pruned)."""
+    # normals: n_a within beta_R of u_R, n_b within beta_B of u_B, angle(n_a, -n_b) < 2 theta'
+    angle = grp_pair_angle[rg] + blk_half[blk]
+    if angle < np.pi:
+        dot_n = 0.0
+        for c in range(d):
+            dot_n -= grp_axis[rg, c] * blk_axis[blk, c]
+        # cos(2 theta' + beta_R + beta_B) from the cos and sin of its two parts
+        if dot_n < grp_cos_pair2[rg] * blk_cos_half[blk] - grp_sin_pair2[rg] * blk_sin_half[blk]:
+            return False
+    dist2 = 0.0
+    dot_r = 0.0
+    dot_b = 0.0
+    for c in range(d):
+        dc = blk_centre[blk, c] - grp_centre[rg, c]
+        dist2 += dc * dc
+        dot_r += dc * grp_axis[rg, c]
+        dot_b += dc * blk_axis[blk, c]
+    reach = grp_radius[rg] + blk_radius[blk]
+    reach2 = reach * reach
+    if dist2 > reach2 * CLEAR:
+        far = np.sqrt(dist2 - reach2)  # |D| cos delta, as in _may_pass
+        if grp_cos_dir[rg] > -1.5:
+            if abs(dot_r) < grp_cos_dir[rg] * far - grp_sin_dir[rg] * reach:
+                return False
+        if blk_cos_dir[blk] > -1.5:
+            if abs(dot_b) < blk_cos_dir[blk] * far - blk_sin_dir[blk] * reach:
+                return False
+    return True
 
 
 #: Relative margin of the opening bounds: far above float64 rounding of the distances.
@@ -361,6 +420,14 @@ def _beyond(a, centres, g, g_centre, g_radius, max_open, d):
 
 
 @njit(inline="always", cache=True)
+def _beyond_groups(rg, grp_centre, grp_radius, blk, blk_centre, blk_radius, max_open, d):
+    """True when every centre of block ``blk`` lies farther than ``max_open`` from every centre of
+    row group ``rg``."""
+    return (_group_distance(rg, grp_centre, blk, blk_centre, d)
+            > (max_open + grp_radius[rg] + blk_radius[blk]) * (1.0 + OPENING_MARGIN))
+
+
+@njit(inline="always", cache=True)
 def _within(a, centres, g, g_centre, g_radius, max_open, d):
     """True when every centre of group ``g`` lies within ``max_open`` of element ``a``'s."""
     return (_group_distance(a, centres, g, g_centre, d) + g_radius[g]
@@ -371,18 +438,20 @@ def _within(a, centres, g, g_centre, g_radius, max_open, d):
 def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
                     blk_centre, blk_radius, blk_axis, blk_cos_pair, blk_cos_dir, blk_sin_dir,
                     grp_centre, grp_radius, grp_axis, grp_cos_pair, grp_cos_dir, grp_sin_dir,
-                    grp_cos_acc, grp_sin_acc, cos_dir, sin_dir, cos_acc, sin_acc, cos_pair,
-                    opening, max_open, max2, out, out_mask, nthreads):
+                    grp_cos_acc, grp_sin_acc, grp_pair_angle, grp_cos_pair2, grp_sin_pair2,
+                    blk_half, blk_cos_half, blk_sin_half, cos_dir, sin_dir, cos_acc, sin_acc,
+                    cos_pair, opening, max_open, max2, out, out_mask, nthreads):
     """Upper triangle (j > i) of S^0 in the engine's element order, decided group by group.
 
     Elements are bounded in blocks of 64 (one word) and groups of 8 consecutive elements: a
-    bounding sphere and a normal cone (axis, half-angle beta) each. For element ``a`` and a block,
-    then each of its groups, conservative tests on the bounds decide, whatever the exact positions
-    inside them, that no pair can pass (the group is skipped) or, for a group, that every pair
-    passes (its bits are set); every other pair gets the same accept test on its own two bounding
-    spheres (:func:`_pair_must_pass`), then :func:`fc_elements`. The bounds are widened by a
-    margin far above float64 rounding of the predicate, so the result is exactly that of testing
-    every pair. With theta' = theta + margin:
+    bounding sphere and a normal cone (axis, half-angle beta) each. For a row group of 8 and a
+    block (:func:`_tile_may_pass`), then each element ``a`` of the row group and the block, then
+    each group of the block, conservative tests on the bounds decide, whatever the exact positions
+    inside them, that no pair can pass (the block or group is skipped) or, for a group, that every
+    pair passes (its bits are set); every other pair gets the same reject and accept tests on its
+    own two bounding spheres (:func:`_pair_verdict`), then, where they leave it open,
+    :func:`fc_elements`. The bounds are widened by a margin far above float64 rounding of the
+    predicate, so the result is exactly that of testing every pair. With theta' = theta + margin:
 
     * reject, normals: the angle between n_a and -n_b is below 2 theta (the segment lies within theta
       of both n_a and -n_b), so n_a lies within 2 theta' + beta of -axis;
@@ -407,6 +476,10 @@ def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
       cos(2 theta' + beta), or -2 where that angle reaches pi (no pruning).
     blk_cos_dir, blk_sin_dir : (w,) float64
       cos and sin of theta' + beta; blk_cos_dir = -2 where that angle reaches pi / 2.
+    grp_pair_angle, grp_cos_pair2, grp_sin_pair2 : (ceil(n / 8),) float64
+      2 theta' + beta of each row group, its cos and sin; with ``blk_half`` (beta of each block)
+      and its cos and sin, the tile's normal test: reject when the angle between the two axes'
+      directions (one negated) exceeds 2 theta' + beta_R + beta_B (below pi).
     grp_cos_acc, grp_sin_acc : (ceil(n / 8),) float64
       cos and sin of theta'' - beta; grp_cos_acc = -2 where that angle is not positive.
     cos_dir, sin_dir, cos_acc, sin_acc : float
@@ -427,55 +500,69 @@ def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
     n = points.shape[0]
     d = points.shape[2]
     w = (n + 63) >> 6
+    groups = (n + 7) >> 3
     for t in prange(nthreads):
-        for a in range(t, n, nthreads):
-            if degenerate[a]:
-                continue
-            for blk in range(a >> 6, w):
-                if opening and _beyond(a, centres, blk, blk_centre, blk_radius, max_open, d):
+        for rg in range(t, groups, nthreads):
+            for blk in range(rg >> 3, w):
+                # the row group (8 consecutive rows, within one block) against the block first
+                if opening and _beyond_groups(rg, grp_centre, grp_radius, blk, blk_centre,
+                                              blk_radius, max_open, d):
                     continue
-                if not _may_pass(a, normals, centres, radii, blk, blk_centre, blk_radius, blk_axis,
-                                 blk_cos_pair, blk_cos_dir, blk_sin_dir, cos_dir, sin_dir, d):
+                if not _tile_may_pass(rg, blk, grp_centre, grp_radius, grp_axis, grp_cos_dir,
+                                      grp_sin_dir, grp_pair_angle, grp_cos_pair2, grp_sin_pair2,
+                                      blk_centre, blk_radius, blk_axis, blk_cos_dir, blk_sin_dir,
+                                      blk_half, blk_cos_half, blk_sin_half, d):
                     continue
-                word = ZERO
-                for g in range(blk << 3, min((n + 7) >> 3, (blk + 1) << 3)):
-                    start = g << 3
-                    if start <= a:
-                        start = a + 1
-                    stop = min(n, (g + 1) << 3)
-                    if start >= stop:
+                for a in range(rg << 3, min(n, (rg + 1) << 3)):
+                    if degenerate[a]:
                         continue
-                    if opening and _beyond(a, centres, g, grp_centre, grp_radius, max_open, d):
+                    if opening and _beyond(a, centres, blk, blk_centre, blk_radius, max_open, d):
                         continue
-                    if not _may_pass(a, normals, centres, radii, g, grp_centre, grp_radius,
-                                     grp_axis, grp_cos_pair, grp_cos_dir, grp_sin_dir, cos_dir,
+                    if not _may_pass(a, normals, centres, radii, blk, blk_centre, blk_radius,
+                                     blk_axis, blk_cos_pair, blk_cos_dir, blk_sin_dir, cos_dir,
                                      sin_dir, d):
                         continue
-                    if _must_pass(a, normals, centres, radii, g, grp_centre, grp_radius, grp_axis,
-                                  grp_cos_acc, grp_sin_acc, cos_acc, sin_acc, d) and (
-                            not opening
-                            or _within(a, centres, g, grp_centre, grp_radius, max_open, d)):
+                    word = ZERO
+                    for g in range(blk << 3, min((n + 7) >> 3, (blk + 1) << 3)):
+                        start = g << 3
+                        if start <= a:
+                            start = a + 1
+                        stop = min(n, (g + 1) << 3)
+                        if start >= stop:
+                            continue
+                        if opening and _beyond(a, centres, g, grp_centre, grp_radius, max_open, d):
+                            continue
+                        if not _may_pass(a, normals, centres, radii, g, grp_centre, grp_radius,
+                                         grp_axis, grp_cos_pair, grp_cos_dir, grp_sin_dir, cos_dir,
+                                         sin_dir, d):
+                            continue
+                        if _must_pass(a, normals, centres, radii, g, grp_centre, grp_radius,
+                                      grp_axis, grp_cos_acc, grp_sin_acc, cos_acc, sin_acc,
+                                      d) and (
+                                not opening
+                                or _within(a, centres, g, grp_centre, grp_radius, max_open, d)):
+                            for b in range(start, stop):
+                                if not degenerate[b]:
+                                    word |= U1 << np.uint64(b & 63)
+                            continue
                         for b in range(start, stop):
-                            if not degenerate[b]:
+                            if degenerate[b]:
+                                continue
+                            dn = 0.0
+                            for c in range(d):
+                                dn -= normals[a, c] * normals[b, c]
+                            if dn < cos_pair:
+                                continue
+                            if opening and centre_distance2(centres, a, b) > max2:
+                                continue
+                            verdict = _pair_verdict(a, b, normals, centres, radii, cos_dir, sin_dir,
+                                                    cos_acc, sin_acc, d)
+                            if verdict > 0 or (verdict == 0
+                                               and fc_elements(points, normals, a, b, cos2)):
                                 word |= U1 << np.uint64(b & 63)
-                        continue
-                    for b in range(start, stop):
-                        if degenerate[b]:
-                            continue
-                        dn = 0.0
-                        for c in range(d):
-                            dn -= normals[a, c] * normals[b, c]
-                        if dn < cos_pair:
-                            continue
-                        if opening and centre_distance2(centres, a, b) > max2:
-                            continue
-                        if _pair_must_pass(a, b, normals, centres, radii, cos_acc, sin_acc, d):
-                            word |= U1 << np.uint64(b & 63)
-                        elif fc_elements(points, normals, a, b, cos2):
-                            word |= U1 << np.uint64(b & 63)
-                if word != ZERO:
-                    out[a, blk] = word
-                    out_mask[a, blk >> 6] |= U1 << np.uint64(blk & 63)
+                    if word != ZERO:
+                        out[a, blk] = word
+                        out_mask[a, blk >> 6] |= U1 << np.uint64(blk & 63)
 
 
 @njit(cache=True)
@@ -494,77 +581,113 @@ def _transpose64(x):
         m ^= m << np.uint64(j)
 
 
-@njit(parallel=True, cache=True)
-def transpose_bits(src, src_mask, dst, dst_mask, nthreads):
-    """``dst = src^T`` for square bit matrices (n rows, w words, n <= 64 w).
+def transpose_bits(src, src_mask, dst, dst_mask, nthreads, union=False):
+    """``dst = src^T`` (``union``: ``dst = src^T | src``) for square bit matrices (n rows, w words,
+    n <= 64 w).
 
     Word masks: bit ``k`` of row ``i``'s mask (word ``k >> 6`` of ``mask[i]``, bit ``k & 63``) is
     set when word ``k`` of the row may be non-zero; every word whose bit is clear is zero. The rows
     of the pair matrices are long but their partners fall into a few short runs (Morton order), so
     the kernels visit only the masked words. ``src_mask`` skips empty 64 x 64 tiles; ``dst_mask``
     holds the old content of ``dst`` on entry (cleared here) and receives the new masks, per block
-    of 64 rows (a superset: a tile that is non-zero somewhere sets the bit for all its rows).
+    of 64 rows (a superset: a tile that is non-zero somewhere sets the bit for all its rows; with
+    ``union``, each row's own mask is added).
 
     Parameters
     ----------
     src, dst : (n, w) uint64
     src_mask, dst_mask : (n, ceil(w / 64)) uint64
+    union : bool
+      Also OR ``src`` into ``dst`` (S^0 = U | U^T from its upper triangle U).
     """
+    _transpose_bits(src, src_mask, dst, dst_mask, int(nthreads), bool(union))
+
+
+@njit(parallel=True, cache=True)
+def _transpose_bits(src, src_mask, dst, dst_mask, nthreads, union):
     n, w = src.shape
     mw = src_mask.shape[1]
+    # tiles[xb, mk]: the masks of source block-row xb (64 rows) together, bit yb: tile (xb, yb)
+    tiles = np.zeros((w, mw), np.uint64)
+    for r in range(n):
+        for mk in range(mw):
+            tiles[r >> 6, mk] |= src_mask[r, mk]
     for t in prange(nthreads):
-        for r in range(t, n, nthreads):
-            for mk in range(mw):
-                m = dst_mask[r, mk]
-                while m != ZERO:
-                    dst[r, (mk << 6) + _ctz(m)] = ZERO
-                    m &= m - U1
-    tile_used = np.zeros((w, w), np.bool_)
-    for t in prange(nthreads):
+        # Destination block-row yb is made of tile (xb, yb) of every source block-row xb,
+        # transposed: each thread writes its own rows only.
         block = np.empty(64, np.uint64)
-        tiles = np.empty(mw, np.uint64)
-        for xb in range(t, w, nthreads):
-            # Source block-row xb becomes word xb of every destination row: threads write
-            # different words, never the same one.
-            s0 = xb << 6
-            s1 = min(n, s0 + 64)
-            for mk in range(mw):
-                tiles[mk] = ZERO
-            for r in range(s0, s1):
-                for mk in range(mw):
-                    tiles[mk] |= src_mask[r, mk]
-            for mk in range(mw):
-                m = tiles[mk]
-                while m != ZERO:
-                    yb = (mk << 6) + _ctz(m)
-                    m &= m - U1
-                    nonzero = False
-                    for r in range(64):
-                        word = ZERO
-                        if s0 + r < s1:
-                            word = src[s0 + r, yb]  # zero outside the masks
-                        block[r] = word
-                        if word != ZERO:
-                            nonzero = True
-                    if not nonzero:
-                        continue
-                    _transpose64(block)
-                    r0 = yb << 6
-                    r1 = min(n, r0 + 64)
-                    for r in range(r0, r1):
-                        dst[r, xb] = block[r - r0]
-                    tile_used[yb, xb] = True
-    for t in prange(nthreads):
         row = np.empty(mw, np.uint64)
         for yb in range(t, w, nthreads):
+            r0 = yb << 6
+            r1 = min(n, r0 + 64)
+            for r in range(r0, r1):
+                for mk in range(mw):
+                    old = dst_mask[r, mk]
+                    while old != ZERO:
+                        dst[r, (mk << 6) + _ctz(old)] = ZERO
+                        old &= old - U1
             for mk in range(mw):
                 row[mk] = ZERO
+            bit = U1 << np.uint64(yb & 63)
             for xb in range(w):
-                if tile_used[yb, xb]:
-                    row[xb >> 6] |= U1 << np.uint64(xb & 63)
-            for r in range(yb << 6, min(n, (yb + 1) << 6)):
+                if not tiles[xb, yb >> 6] & bit:
+                    continue
+                s0 = xb << 6
+                s1 = min(n, s0 + 64)
+                nonzero = False
+                for r in range(64):
+                    word = ZERO
+                    if s0 + r < s1:
+                        word = src[s0 + r, yb]  # zero outside the masks
+                    block[r] = word
+                    if word != ZERO:
+                        nonzero = True
+                if not nonzero:
+                    continue
+                _transpose64(block)
+                for r in range(r0, r1):
+                    dst[r, xb] = block[r - r0]
+                row[xb >> 6] |= U1 << np.uint64(xb & 63)
+            for r in range(r0, r1):
                 for mk in range(mw):
                     dst_mask[r, mk] = row[mk]
+                if union:
+                    for mk in range(mw):
+                        m = src_mask[r, mk]
+                        dst_mask[r, mk] |= m
+                        while m != ZERO:
+                            k = (mk << 6) + _ctz(m)
+                            m &= m - U1
+                            dst[r, k] |= src[r, k]
+
+
+@njit(inline="always", cache=True)
+def _erode_row(src, src_mask, adj_ptr, adj_idx, dst, dst_mask, i, cand):
+    """Row ``i`` of :func:`erode_rows` (``cand``: (mw,) uint64 scratch)."""
+    mw = src_mask.shape[1]
+    for mk in range(mw):
+        m = src_mask[i, mk]
+        for q in range(adj_ptr[i], adj_ptr[i + 1]):
+            m &= src_mask[adj_idx[q], mk]
+        cand[mk] = m
+        old = dst_mask[i, mk]
+        while old != ZERO:
+            dst[i, (mk << 6) + _ctz(old)] = ZERO
+            old &= old - U1
+    for mk in range(mw):
+        m = cand[mk]
+        kept = ZERO
+        while m != ZERO:
+            bit = _ctz(m)
+            m &= m - U1
+            k = (mk << 6) + bit
+            word = src[i, k]
+            for q in range(adj_ptr[i], adj_ptr[i + 1]):
+                word &= src[adj_idx[q], k]
+            if word != ZERO:
+                dst[i, k] = word
+                kept |= U1 << np.uint64(bit)
+        dst_mask[i, mk] = kept
 
 
 @njit(parallel=True, cache=True)
@@ -575,50 +698,12 @@ def erode_rows(src, src_mask, adj_ptr, adj_idx, dst, dst_mask, nthreads):
     the words in the AND of the rows' masks can be non-zero. ``dst_mask`` holds the old content
     of ``dst`` on entry and the exact masks of the new rows on return.
     """
-    n, w = src.shape
+    n = src.shape[0]
     mw = src_mask.shape[1]
     for t in prange(nthreads):
         cand = np.empty(mw, np.uint64)
         for i in range(t, n, nthreads):
-            for mk in range(mw):
-                m = src_mask[i, mk]
-                for q in range(adj_ptr[i], adj_ptr[i + 1]):
-                    m &= src_mask[adj_idx[q], mk]
-                cand[mk] = m
-                old = dst_mask[i, mk]
-                while old != ZERO:
-                    dst[i, (mk << 6) + _ctz(old)] = ZERO
-                    old &= old - U1
-            for mk in range(mw):
-                m = cand[mk]
-                kept = ZERO
-                while m != ZERO:
-                    bit = _ctz(m)
-                    m &= m - U1
-                    k = (mk << 6) + bit
-                    word = src[i, k]
-                    for q in range(adj_ptr[i], adj_ptr[i + 1]):
-                        word &= src[adj_idx[q], k]
-                    if word != ZERO:
-                        dst[i, k] = word
-                        kept |= U1 << np.uint64(bit)
-                dst_mask[i, mk] = kept
-
-
-@njit(parallel=True, cache=True)
-def or_rows(dst, dst_mask, src, src_mask, nthreads):
-    """``dst |= src`` row by row within the masked words; ``dst_mask`` becomes the union."""
-    n = dst.shape[0]
-    mw = dst_mask.shape[1]
-    for t in prange(nthreads):
-        for i in range(t, n, nthreads):
-            for mk in range(mw):
-                m = src_mask[i, mk]
-                dst_mask[i, mk] |= m
-                while m != ZERO:
-                    k = (mk << 6) + _ctz(m)
-                    m &= m - U1
-                    dst[i, k] |= src[i, k]
+            _erode_row(src, src_mask, adj_ptr, adj_idx, dst, dst_mask, i, cand)
 
 
 @njit(parallel=True, cache=True)
@@ -640,62 +725,58 @@ def mask_shape(n: int) -> tuple[int, int]:
     return n, (w + 63) >> 6
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def identity_rows(dst, dst_mask, sizes, nthreads):
     """``dst = I`` (row i holds element i: the balls B_0), with its word masks; sizes = 1.
 
     ``dst`` and ``dst_mask`` must be zeros on entry.
     """
     n = dst.shape[0]
-    for t in prange(nthreads):
-        for i in range(t, n, nthreads):
-            k = i >> 6
-            dst[i, k] = U1 << np.uint64(i & 63)
-            dst_mask[i, k >> 6] = U1 << np.uint64(k & 63)
-            sizes[i] = 1
+    for i in range(n):  # serial: a few microseconds, no parallel region to start
+        k = i >> 6
+        dst[i, k] = U1 << np.uint64(i & 63)
+        dst_mask[i, k >> 6] = U1 << np.uint64(k & 63)
+        sizes[i] = 1
 
 
-@njit(parallel=True, cache=True)
-def dilate_rows(src, src_mask, adj_ptr, adj_idx, dst, dst_mask, sizes, nthreads):
-    """``dst_i = src_i | OR of src_j`` over the neighbours j of i, and the new rows' sizes.
+@njit(inline="always", cache=True)
+def _dilate_row(src, src_mask, adj_ptr, adj_idx, dst, dst_mask, sizes, i, cand):
+    """``dst_i = src_i | OR of src_j`` over the neighbours j of i, and the row's size.
 
     On the balls (rows B_h(i)) this gives B_{h+1}(i) = the union of B_h over the closed 1-ring:
     the adjacency distance grows by one. ``dst_mask`` holds the old content of ``dst`` on entry
-    and the exact masks of the new rows on return; ``sizes`` receives the popcounts.
+    and the exact mask of the new row on return; ``sizes[i]`` receives its popcount (``cand``:
+    (mw,) uint64 scratch).
     """
-    n, w = src.shape
     mw = src_mask.shape[1]
-    for t in prange(nthreads):
-        cand = np.empty(mw, np.uint64)
-        for i in range(t, n, nthreads):
-            for mk in range(mw):
-                m = src_mask[i, mk]
-                for q in range(adj_ptr[i], adj_ptr[i + 1]):
-                    m |= src_mask[adj_idx[q], mk]
-                cand[mk] = m
-                old = dst_mask[i, mk]
-                while old != ZERO:
-                    dst[i, (mk << 6) + _ctz(old)] = ZERO
-                    old &= old - U1
-            count = 0
-            for mk in range(mw):
-                m = cand[mk]
-                while m != ZERO:
-                    k = (mk << 6) + _ctz(m)
-                    m &= m - U1
-                    word = src[i, k]
-                    for q in range(adj_ptr[i], adj_ptr[i + 1]):
-                        word |= src[adj_idx[q], k]
-                    dst[i, k] = word
-                    count += _popcount(word)
-                dst_mask[i, mk] = cand[mk]
-            sizes[i] = count
+    for mk in range(mw):
+        m = src_mask[i, mk]
+        for q in range(adj_ptr[i], adj_ptr[i + 1]):
+            m |= src_mask[adj_idx[q], mk]
+        cand[mk] = m
+        old = dst_mask[i, mk]
+        while old != ZERO:
+            dst[i, (mk << 6) + _ctz(old)] = ZERO
+            old &= old - U1
+    count = 0
+    for mk in range(mw):
+        m = cand[mk]
+        while m != ZERO:
+            k = (mk << 6) + _ctz(m)
+            m &= m - U1
+            word = src[i, k]
+            for q in range(adj_ptr[i], adj_ptr[i + 1]):
+                word |= src[adj_idx[q], k]
+            dst[i, k] = word
+            count += _popcount(word)
+        dst_mask[i, mk] = cand[mk]
+    sizes[i] = count
 
 
 @njit(cache=True)
 def word_best(size, order):
     """Per word of 64 elements: the largest ball size and the lowest original index among the
-    elements that have it, the bound :func:`scan_pairs` skips words with.
+    elements that have it, the bound :func:`_scan_row` skips words with.
 
     Returns
     -------
@@ -713,10 +794,10 @@ def word_best(size, order):
     return top_size, top_order
 
 
-@njit(parallel=True, cache=True)
-def scan_pairs(pairs, mask, size, order, top_size, top_order, element_key, row_count, row_key,
-               row_i, row_j, nthreads):
-    """Per row: number of partners, best partner by (3Q desc, original i asc, original j asc).
+@njit(inline="always", cache=True)
+def _scan_row(pairs, mask, size, order, top_size, top_order, element_key, row_count, row_key,
+              row_i, row_j, a):
+    """Row ``a``'s number of partners and best partner by (3Q desc, original i asc, original j asc).
 
     ``order`` maps the engine's element order back to the caller's indices, so that ties are broken
     on the caller's numbering. Updates ``element_key`` (best 3Q per element) in place.
@@ -727,45 +808,62 @@ def scan_pairs(pairs, mask, size, order, top_size, top_order, element_key, row_c
     whose best element (``top_size``, ``top_order`` of :func:`word_best`) cannot beat the row's
     best so far is only counted, its bits are not visited.
     """
+    mw = mask.shape[1]
+    count = 0
+    best_n = -1
+    best_o = -1
+    for mk in range(mw):
+        m = mask[a, mk]
+        while m != ZERO:
+            k = (mk << 6) + _ctz(m)
+            m &= m - U1
+            word = pairs[a, k]
+            if word == ZERO:
+                continue
+            count += _popcount(word)
+            if top_size[k] < best_n or (top_size[k] == best_n and top_order[k] > best_o):
+                continue
+            base = k << 6
+            while word != ZERO:
+                b = base + _ctz(word)
+                word &= word - U1
+                nb = size[b]
+                if nb > best_n or (nb == best_n and order[b] < best_o):
+                    best_n = nb
+                    best_o = order[b]
+    row_count[a] = count
+    if count == 0:
+        row_key[a] = -1
+        row_i[a] = -1
+        row_j[a] = -1
+        return
+    oa = order[a]
+    key = quality_key(size[a], best_n)
+    row_key[a] = key
+    row_i[a] = min(oa, best_o)
+    row_j[a] = max(oa, best_o)
+    if key > element_key[oa]:
+        element_key[oa] = key
+
+
+@njit(parallel=True, cache=True)
+def level_rows(pairs, mask, size, order, top_size, top_order, element_key, row_count, row_key,
+               row_i, row_j, balls, b_mask, adj_ptr, adj_idx, balls_next, b_mask_next,
+               size_next, eroded, e_mask, nthreads):
+    """One pass over the rows for a level: the level's ICRs (:func:`_scan_row` of P_h), the balls
+    B_{h+1} (:func:`_dilate_row` of ``balls`` into ``balls_next``, sizes ``size_next``) and the
+    first erosion of P_h (:func:`_erode_row` of ``pairs`` into ``eroded``), row by row in the same
+    loop: one parallel region and one read of each row instead of three."""
     n = pairs.shape[0]
     mw = mask.shape[1]
     for t in prange(nthreads):
-        for a in range(t, n, nthreads):
-            count = 0
-            best_n = -1
-            best_o = -1
-            for mk in range(mw):
-                m = mask[a, mk]
-                while m != ZERO:
-                    k = (mk << 6) + _ctz(m)
-                    m &= m - U1
-                    word = pairs[a, k]
-                    if word == ZERO:
-                        continue
-                    count += _popcount(word)
-                    if top_size[k] < best_n or (top_size[k] == best_n and top_order[k] > best_o):
-                        continue
-                    base = k << 6
-                    while word != ZERO:
-                        b = base + _ctz(word)
-                        word &= word - U1
-                        nb = size[b]
-                        if nb > best_n or (nb == best_n and order[b] < best_o):
-                            best_n = nb
-                            best_o = order[b]
-            row_count[a] = count
-            if count == 0:
-                row_key[a] = -1
-                row_i[a] = -1
-                row_j[a] = -1
-                continue
-            oa = order[a]
-            key = quality_key(size[a], best_n)
-            row_key[a] = key
-            row_i[a] = min(oa, best_o)
-            row_j[a] = max(oa, best_o)
-            if key > element_key[oa]:
-                element_key[oa] = key
+        cand = np.empty(mw, np.uint64)
+        for i in range(t, n, nthreads):
+            _dilate_row(balls, b_mask, adj_ptr, adj_idx, balls_next, b_mask_next, size_next, i,
+                        cand)
+            _scan_row(pairs, mask, size, order, top_size, top_order, element_key, row_count,
+                      row_key, row_i, row_j, i)
+            _erode_row(pairs, mask, adj_ptr, adj_idx, eroded, e_mask, i, cand)
 
 
 def set_threads(threads: int) -> int:

@@ -446,6 +446,11 @@ def stable_pairs_cpu(points, normals, degenerate, theta_deg, cos2, threads, max2
     theta_acc = math.radians(theta_deg) - PRUNE_MARGIN
     b_cos_pair, b_cos_dir, b_sin_dir = _reject_bounds(b_half, theta)
     g_cos_pair, g_cos_dir, g_sin_dir = _reject_bounds(g_half, theta)
+    # the tile test (a row group of 8 against a block): 2 theta' + beta_R and beta_B, cos and sin
+    g_pair_angle = 2.0 * theta + g_half
+    g_cos_pair2, g_sin_pair2 = np.cos(np.minimum(g_pair_angle, math.pi)), np.sin(
+        np.minimum(g_pair_angle, math.pi))
+    b_cos_half, b_sin_half = np.cos(b_half), np.sin(b_half)
     g_acc = theta_acc - g_half
     g_cos_acc = np.where(g_acc > 0.0, np.cos(g_acc), -2.0)
     g_sin_acc = np.where(g_acc > 0.0, np.sin(np.maximum(g_acc, 0.0)), 0.0)
@@ -458,13 +463,13 @@ def stable_pairs_cpu(points, normals, degenerate, theta_deg, cos2, threads, max2
     mask, s_mask = np.zeros(k.mask_shape(n), np.uint64), np.zeros(k.mask_shape(n), np.uint64)
     k.s0_upper_pruned(points, normals, degenerate, centres, radii, cos2, b_centre, b_radius,
                       b_axis, b_cos_pair, b_cos_dir, b_sin_dir, g_centre, g_radius, g_axis,
-                      g_cos_pair, g_cos_dir, g_sin_dir, g_cos_acc, g_sin_acc, math.cos(theta),
+                      g_cos_pair, g_cos_dir, g_sin_dir, g_cos_acc, g_sin_acc, g_pair_angle,
+                      g_cos_pair2, g_sin_pair2, b_half, b_cos_half, b_sin_half, math.cos(theta),
                       math.sin(theta), math.cos(theta_acc), math.sin(theta_acc), cos_pair,
                       not math.isinf(max2), math.sqrt(max2), max2, upper, s_mask, threads)
     # S^0 = U | U^T; the masks stay valid (supersets), the first erosion makes them exact.
     pairs = np.zeros((n, w), np.uint64)
-    k.transpose_bits(upper, s_mask, pairs, mask, threads)
-    k.or_rows(pairs, mask, upper, s_mask, threads)
+    k.transpose_bits(upper, s_mask, pairs, mask, threads, union=True)
     return pairs, mask, upper, s_mask
 
 
@@ -493,10 +498,11 @@ def _run_cpu(el: Elements, theta_deg, cos2, threads, limit, found=None, max2=mat
     levels, saturated, h = [], False, 0
     while h < limit:
         active = mask.any(axis=1)
-        k.dilate_rows(balls, b_mask, adj_ptr, adj_idx, balls_next, b_mask_next, size_next, threads)
         top_size, top_order = k.word_best(size_h, order)
-        k.scan_pairs(pairs, mask, size_h, order, top_size, top_order, element_key, row_count,
-                     row_key, row_i, row_j, threads)
+        # one pass: this level's ICRs (scan), the next balls (dilation), E P_h into scratch
+        k.level_rows(pairs, mask, size_h, order, top_size, top_order, element_key, row_count,
+                     row_key, row_i, row_j, balls, b_mask, adj_ptr, adj_idx, balls_next,
+                     b_mask_next, size_next, scratch, s_mask, threads)
         count = int(row_count.sum()) // 2
         if count == 0:
             break
@@ -511,8 +517,8 @@ def _run_cpu(el: Elements, theta_deg, cos2, threads, limit, found=None, max2=mat
         if np.array_equal(size_next[active], size_h[active]):
             saturated = True
             break
-        # P_{h+1} = E (E P_h)^T, E = erosion of the rows by the closed 1-ring.
-        k.erode_rows(pairs, mask, adj_ptr, adj_idx, scratch, s_mask, threads)
+        # P_{h+1} = E (E P_h)^T, E = erosion of the rows by the closed 1-ring (E P_h is in
+        # scratch already).
         k.transpose_bits(scratch, s_mask, pairs, mask, threads)
         k.erode_rows(pairs, mask, adj_ptr, adj_idx, scratch, s_mask, threads)
         pairs, scratch = scratch, pairs
