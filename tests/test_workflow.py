@@ -283,6 +283,8 @@ def _markdown_shows_csv(csv_path: Path) -> None:
     ignoring case and punctuation) with the same rows and values; a comparison's confusion matrix."""
     with open(csv_path, newline="") as fh:
         header, *body = list(csv.reader(line for line in fh if not line.startswith("#")))
+    if not body:  # nothing to show (e.g. the survey's tables without rater files)
+        return
     tables = _md_tables(csv_path.with_suffix(".md").read_text())
     if csv_path.name.startswith("compare_"):  # long CSV (kind, row, column, value), matrix in the md
         matrix = tables[0]
