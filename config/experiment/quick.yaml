@@ -1,7 +1,7 @@
 # @package _global_
 # The paper's DAG on small inputs (a few minutes on 2 cores): sphere_s, sphere_m and banana
 # remeshed to 2000 triangles, thetas 10 and 20, one repeat; chapter 4 on the five D_S objects and
-# the ring, with scikit-image's horse as the unknown object (no ../shared needed).
+# the ring, with scikit-image's horse as the unknown object (the paper's ten MPEG-7 silhouettes left out).
 defaults:
   - override /mesh: quick
 
