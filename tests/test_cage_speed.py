@@ -1,7 +1,8 @@
 """The faster cage stage (issue 15, item 2) gives the same answers as the plain computations.
 
-* the physics loop that calls chipmunk directly runs the same trials, step for step, as the same
-  algorithm written with pymunk's own API (the stage before the change, kept here as reference);
+* the physics loop that calls chipmunk directly (and reads the bodies' poses in its memory) runs
+  the same trials, step for step, as the same algorithm written with pymunk's own API (the stage
+  before the change, kept here as reference);
 * the clearance kernels that skip far edges agree with a dense shapely sweep of finger discs on a
   silhouette of 286 edges;
 * the thickness floor leaves every known object's motion resolution as measured, and lifts the
@@ -81,8 +82,15 @@ def _reference_simulate(f, pieces, s, seed):
     return steps
 
 
-@pytest.mark.parametrize("name", ["hConcaveSmall", "ring"])
-def test_fast_physics_runs_the_reference_trials(name):
+@pytest.mark.parametrize("name,in_place", [("hConcaveSmall", True), ("ring", True),
+                                           ("hConcaveSmall", False)])
+def test_fast_physics_runs_the_reference_trials(name, in_place, monkeypatch):
+    """Poses read in chipmunk's memory (or, where its layout is not found, one call per body)."""
+    from icrcage.cage import physics
+
+    assert physics.body_layout() is not None  # chipmunk 7: found
+    if not in_place:
+        monkeypatch.setitem(physics._LAYOUT, "layout", None)
     o = load_object(name, FEATURES)
     obj = CageObject.from_vertices(name, o.vertices)
     c = contact_points(o.vertices, 100, 0.5)

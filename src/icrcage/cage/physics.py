@@ -48,24 +48,81 @@ def convex_pieces(vertices: np.ndarray, tolerance: float) -> list[np.ndarray]:
     return [np.array([(p.x, p.y) for p in piece], dtype=np.float64) for piece in pieces]
 
 
+@nb.njit(cache=True, inline="always")
+def _trial_gap(x, y, a, t, hull_local, fingers_hull, spacing, placed, fh):
+    """Gap of trial t: O's hull placed at (x, y, a) against the trial's finger hull."""
+    c, s = math.cos(a), math.sin(a)
+    for k in range(hull_local.shape[0]):
+        placed[k, 0] = c * hull_local[k, 0] - s * hull_local[k, 1] + x
+        placed[k, 1] = s * hull_local[k, 0] + c * hull_local[k, 1] + y
+    for k in range(fingers_hull.shape[0]):
+        fh[k, 0] = fingers_hull[k, 0] + t * spacing
+        fh[k, 1] = fingers_hull[k, 1]
+    return hull_gap(placed, fh)
+
+
 @nb.njit(cache=True)
 def _gaps(pos, ang, hull_local, fingers_hull, spacing):
     """Gap of every trial: O's hull placed at (pos[t], ang[t]) against trial t's finger hull."""
     m = pos.shape[0]
     out = np.empty(m)
-    h = hull_local.shape[0]
-    placed = np.empty((h, 2))
+    placed = np.empty((hull_local.shape[0], 2))
     fh = np.empty_like(fingers_hull)
     for t in range(m):
-        c, s = math.cos(ang[t]), math.sin(ang[t])
-        for k in range(h):
-            placed[k, 0] = c * hull_local[k, 0] - s * hull_local[k, 1] + pos[t, 0]
-            placed[k, 1] = s * hull_local[k, 0] + c * hull_local[k, 1] + pos[t, 1]
-        for k in range(fingers_hull.shape[0]):
-            fh[k, 0] = fingers_hull[k, 0] + t * spacing
-            fh[k, 1] = fingers_hull[k, 1]
-        out[t] = hull_gap(placed, fh)
+        out[t] = _trial_gap(pos[t, 0], pos[t, 1], ang[t], t, hull_local, fingers_hull, spacing,
+                            placed, fh)
     return out
+
+
+@nb.njit(cache=True)
+def _gaps_in_place(bodies, active, ix, iy, ia, hull_local, fingers_hull, spacing, radius):
+    """:func:`_gaps` of the active trials, their poses read from the chipmunk bodies' memory
+    (``bodies[t]``: the doubles of trial t's struct cpBody, x, y and the angle at ``ix, iy, ia``).
+
+    Returns (gaps (m,) float64, -1 where not active; whether any exceeds ``radius``)."""
+    m = len(bodies)
+    out = np.full(m, -1.0)
+    placed = np.empty((hull_local.shape[0], 2))
+    fh = np.empty_like(fingers_hull)
+    free = False
+    for t in range(m):
+        if active[t]:
+            b = bodies[t]
+            out[t] = _trial_gap(b[ix], b[iy], b[ia], t, hull_local, fingers_hull, spacing,
+                                placed, fh)
+            free = free or out[t] > radius
+    return out, free
+
+
+#: Where a chipmunk body keeps its position and angle: indices of x, y and the angle among the
+#: doubles of its struct cpBody, and how many doubles to view; None where not found. Pymunk's
+#: cffi declares the struct opaque, so the layout is found once per process by setting known
+#: values through chipmunk's API and looking for them (chipmunk 7: 8, 9 and 14).
+_LAYOUT: dict = {}
+
+
+def body_layout():
+    """(ix, iy, ia, n) of :data:`_LAYOUT`, or None (then the poses are read one call at a time)."""
+    if "layout" not in _LAYOUT:
+        import pymunk
+        from pymunk._chipmunk import ffi, lib
+
+        n = 16  # 128 bytes: within the struct (chipmunk 7's cpBody holds more than 20 doubles)
+        found = None
+        body = pymunk.Body(1.0, 1.0)
+        lib.cpBodySetPosition(body._body, (1.2345678901, -9.87654321))
+        lib.cpBodySetAngle(body._body, 0.314159265)
+        view = np.frombuffer(ffi.buffer(ffi.cast("char *", body._body), 8 * n), np.float64)
+        ix, iy, ia = (np.flatnonzero(view == v) for v in (1.2345678901, -9.87654321, 0.314159265))
+        if len(ix) and len(iy) and len(ia) and iy[0] == ix[0] + 1:
+            found = (int(ix[0]), int(iy[0]), int(ia[0]), int(max(ix[0], iy[0], ia[0])) + 1)
+            lib.cpBodySetPosition(body._body, (-3.25, 7.5))
+            lib.cpBodySetAngle(body._body, -1.0625)
+            if not (view[found[0]] == -3.25 and view[found[1]] == 7.5
+                    and view[found[2]] == -1.0625):
+                found = None
+        _LAYOUT["layout"] = found
+    return _LAYOUT["layout"]
 
 
 @dataclass(frozen=True)
@@ -203,7 +260,17 @@ def _trials(space, handles, f: Formation, s: PhysicsSettings, rng, mass: float, 
     dt = float(s.dt)
     radius = float(f.radius)
     active = list(range(m))
+    is_active = np.ones(m, dtype=bool)
     origin = (0, 0)
+    # the poses read in place, in chipmunk's memory (the bodies live as long as ``space``)
+    layout = body_layout()
+    views = None
+    if layout is not None:
+        from pymunk._chipmunk import ffi
+
+        ix, iy, ia, n = layout
+        views = tuple(np.frombuffer(ffi.buffer(ffi.cast("char *", h), 8 * n), np.float64)
+                      for h in handles)
     for step in range(1, s.max_steps + 1):
         if (step - 1) % s.kick_every == 0:
             phi = rng.uniform(0.0, 2.0 * math.pi, m)
@@ -214,16 +281,23 @@ def _trials(space, handles, f: Formation, s: PhysicsSettings, rng, mass: float, 
                             float(mass * speed * math.sin(phi[t]))), origin)
                 set_w(h, get_w(h) + float(s.kick_speed * spin[t]))
         space_step(space_ptr, dt)
-        for t in active:
-            h = handles[t]
-            p = get_pos(h)
-            pos[t, 0] = p.x
-            pos[t, 1] = p.y
-            ang[t] = get_angle(h)
-        gaps = _gaps(pos, ang, hull_local, fingers_hull, spacing)
+        if views is not None:
+            gaps, any_free = _gaps_in_place(views, is_active, ix, iy, ia, hull_local,
+                                            fingers_hull, spacing, radius)
+            if not any_free:
+                continue
+        else:
+            for t in active:
+                h = handles[t]
+                p = get_pos(h)
+                pos[t, 0] = p.x
+                pos[t, 1] = p.y
+                ang[t] = get_angle(h)
+            gaps = _gaps(pos, ang, hull_local, fingers_hull, spacing)
         free = [t for t in active if gaps[t] > radius]
         if free:
             steps[free] = step
+            is_active[free] = False
             active = [t for t in active if t not in free]
             for t in free:
                 remove(t)
