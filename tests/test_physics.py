@@ -62,7 +62,8 @@ def test_lift_slanted_normals_use_up_friction():
         n = np.array([[-math.cos(phi), math.sin(phi)]])
         held, _ = lift_holds(np.array([[-5.0, 0.0]]), np.array([[5.0, 0.0]]), n,
                              np.array([[1.0, 0.0]]), np.zeros(2), w, force, mu, 1.0)
-        expected = (force * math.sin(phi)) ** 2 + (w / 2) ** 2 <= (mu * force * math.cos(phi)) ** 2
+        normal, tangential = force * math.cos(phi), force * math.sin(phi)
+        expected = tangential ** 2 + (w / 2) ** 2 <= (mu * normal) ** 2
         assert held[0] == expected
         outcomes.append(expected)
     assert outcomes == [True, True, False]

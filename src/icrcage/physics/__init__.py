@@ -1,1 +1,1 @@
-"""Physics-simulated grasp labels D_P: a pinch, a lift and a shake per trial (see docs/physics.md)."""
+"""Physics-simulated grasp labels D_P: a pinch, a lift, a shake per trial (docs/physics.md)."""

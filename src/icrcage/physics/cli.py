@@ -32,7 +32,8 @@ def main(argv: list[str] | None = None) -> int:
 def _run(argv: list[str], log: logging.Logger) -> int:
     from icrcage import config
     from icrcage.cli import parse_stage_args
-    from icrcage.physics.stage import check_section, object_names, run_object
+    from icrcage.physics.settings import check_section, object_names
+    from icrcage.physics.stage import run_object
 
     step = None
     if argv and argv[0] == "correlations":

@@ -152,9 +152,8 @@ def label_grasps(obj: PhysicsObject, s: Settings, arc: np.ndarray, i: np.ndarray
             log.info("physics: %s: %d/%d grasps in %.1f s", obj.name, k + 1, g, el)
     with np.errstate(invalid="ignore"):
         shaken = np.isfinite(disp)
-        mean_disp = np.where(shaken.any(axis=1),
-                             np.where(shaken, disp, 0.0).sum(axis=1) / np.maximum(shaken.sum(axis=1), 1),
-                             np.nan)
+        total = np.where(shaken, disp, 0.0).sum(axis=1)
+        mean_disp = np.where(shaken.any(axis=1), total / np.maximum(shaken.sum(axis=1), 1), np.nan)
     successes = (outcome == HELD).sum(axis=1)
     out = {
         "trials": np.full(g, s.trials, dtype=np.int32),

@@ -1,4 +1,6 @@
-"""The lift of a pinch grasp in closed form: two soft-finger contacts hold the weight (docs/physics.md).
+"""The lift of a pinch grasp in closed form: two soft-finger contacts hold the weight.
+
+See docs/physics.md.
 
 The object lies in the plane; lifting it, its weight ``W = m g`` acts out of the plane at the
 centre of mass ``c`` and must be carried by friction at the two contacts. The fingers squeeze with

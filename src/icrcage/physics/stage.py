@@ -23,7 +23,7 @@ import numpy as np
 from icrcage.errors import UserError
 
 from .labels import label_grasps, physics_object
-from .settings import DATASET, check_section, merged, model_settings, object_names  # noqa: F401
+from .settings import check_section, model_settings
 
 log = logging.getLogger("icrcage.physics")
 
