@@ -123,13 +123,15 @@ def test_stage_hashes_follow_what_each_stage_reads():
         node[last] = value
         return {s for s, h in sweeps.stage_hashes(cfg).items() if h != base[s]}
 
-    chapter4 = {"features", "learn", "survey"}  # the feature table and what reads it
+    # the feature table and its readers; physics_correlations (in the physics folders) reads
+    # the table, so physics hashes all of features and the cages
+    chapter4 = {"physics", "features", "learn", "survey"}
     assert changed("learn.train.iterations", 20) == {"learn", "survey"}
-    # physics_correlations reads the feature table: the physics stage hashes all of features
-    assert changed("features.theta_deg", 10.0) == {"physics", *chapter4}
-    assert changed("features.contacts.n", 50) == {"cage", "physics", *chapter4}
-    assert changed("cage.planning.planner", "PRM") == {"cage", "physics", *chapter4}
-    assert changed("physics.trials", 2) == {"physics", *chapter4}
+    assert changed("features.directions", 8) == chapter4
+    assert changed("features.contacts.n", 50) == {"cage", *chapter4}
+    assert changed("features.silhouettes.size", 30.0) == {"cage", *chapter4}  # the horse's polygon
+    assert changed("cage.planning.planner", "PRM") == {"cage", *chapter4}
+    assert changed("physics.trials", 2) == chapter4
     assert changed("mesh.target_faces", 1000) == {"mesh", "icr", "report"}
     assert changed("icr.timing.repeats", 2) == {"icr", "report"}
     assert changed("icr.figure_theta", 10) == {"report"}
@@ -164,15 +166,16 @@ def test_learning_sweep_runs_upstream_once():
 
 # ---- one run ------------------------------------------------------------------------------
 
-#: learning reduced to its minimum: one structure, two folds, a few iterations, no ablation
+#: learning reduced to its minimum (one structure, two folds, a few iterations, no ablation),
+#: no physics labels (their stage hashes the features section: it would rerun per point)
 MINIMAL_LEARNING = ("experiment=quick learn.structures=[N_t5d] learn.best=N_t5d learn.folds=2 "
                     "learn.train.generations=1 learn.train.population=4 learn.train.iterations=3 "
-                    "learn.ablation.enabled=false")
-FEATURE_SWEEP = "features.theta_deg=15,20"
+                    "learn.ablation.enabled=false physics.enabled=false")
+FEATURE_SWEEP = "features.directions=8,16"
 
 
-def seed_upstream(plain: Path, work: Path, point: sweeps.Point, stages=("mesh", "icr", "report",
-                                                                          "cage")) -> None:
+def seed_upstream(plain: Path, work: Path, point: sweeps.Point,
+                  stages=("mesh", "icr", "report", "cage")) -> None:
     """Copy a plain run's results of ``stages`` into the point's stage folders (same config: the
     same files), so that the sweep runs only the stages its keys reach."""
     for stage in stages:
@@ -204,8 +207,8 @@ def test_feature_sweep_points_and_summary(feature_sweep):
                                            res.stdout + res.stderr), 0), p.points)
     assert {"mesh", "icr", "cage", "tables"}.isdisjoint(ran), ran  # seeded: not run again
     summary = pd.read_csv(work / p.dir / "summary.csv")
-    assert list(summary["point"]) == ["theta_deg=15", "theta_deg=20"]
-    assert list(summary["features.theta_deg"]) == [15, 20]
+    assert list(summary["point"]) == ["directions=8", "directions=16"]
+    assert list(summary["features.directions"]) == [8, 16]
     for point, (_, row) in zip(p.points, summary.iterrows()):
         t6 = pd.read_csv(work / point.folders["learn"] / "tables" / "table6.csv")
         assert list(t6["network"]) == ["N_t5d"]
@@ -215,29 +218,47 @@ def test_feature_sweep_points_and_summary(feature_sweep):
         assert not math.isnan(row["table1.best_size_mean"]) and len(t1)
         assert (work / p.dir / "points" / point.name / "learn" / "tables" / "table6.csv").is_file()
     assert (work / p.dir / "figures" / "table6.N_t5d.loss.png").read_bytes()[:4] == b"\x89PNG"
-    assert "theta_deg=15" in (work / p.dir / "summary.md").read_text()
+    assert "directions=8" in (work / p.dir / "summary.md").read_text()
+    # MLflow: one run per point, tagged with the sweep and its value, the headline figures
+    from icrcage import tracking
+
+    c = tracking.client(tracking.normalize_uri(f"sqlite:///{work / 'results' / 'mlflow.db'}"))
+    runs = c.search_runs([c.get_experiment_by_name("icrcage").experiment_id],
+                         "tags.`icrcage.sweep` = 'directions'", max_results=100)
+    points = {r.data.tags["icrcage.sweep.point"]: r for r in runs if "icrcage.sweep.point" in r.data.tags}
+    assert sorted(points) == ["directions=16", "directions=8"]
+    for point, (_, row) in zip(p.points, summary.iterrows()):
+        r = points[point.name]
+        assert r.data.tags["icrcage.sweep.features.directions"] == point.values["features.directions"]
+        assert r.data.metrics["table6.N_t5d.loss"] == pytest.approx(row["table6.N_t5d.loss"])
+    parent = [r for r in runs if r.data.tags.get("icrcage.stage") == "pipeline"]
+    assert len(parent) == 1 and parent[0].info.run_name == "sweep-directions"
 
 
 @pytest.mark.workflow
 def test_feature_sweep_tables_match_a_plain_run(feature_sweep):
-    """θ changes f_fc, f_id, f_is and nothing else; the point at the plain run's θ is the plain
-    run's table."""
+    """N_d changes f_lm and f_a and nothing else; the point at the plain run's N_d (16) is the
+    plain run's table."""
     plain, work, p, _ = feature_sweep
     tables = [pd.read_parquet(work / pt.folders["features"] / "features" / "features.parquet")
               for pt in p.points]
     reference = pd.read_parquet(plain / "results" / "features" / "features.parquet")
-    pd.testing.assert_frame_equal(tables[1], reference)
-    theta = ["f_fc", "f_id", "f_is"]
+    assert "label_D_P" not in tables[1] or tables[1]["label_D_P"].isna().all()  # physics off
+    pd.testing.assert_frame_equal(tables[1], reference.drop(columns="label_D_P", errors="ignore")
+                                  .reindex(columns=tables[1].columns))
     for col in tables[0].columns:
         same = tables[0][col].equals(tables[1][col])
-        assert same == (col not in theta), col
+        assert same == (col not in ("f_lm", "f_a")), col
 
 
 @pytest.mark.workflow
 def test_feature_sweep_rerun_and_one_more_value(feature_sweep):
     plain, work, p, _ = feature_sweep
     assert job_counts(dry_run(MINIMAL_LEARNING, FEATURE_SWEEP, cwd=work)) == {}
-    wider = "features.theta_deg=15,20,25"
-    counts = by_rule(job_counts(dry_run(MINIMAL_LEARNING, wider, cwd=work)), plan(wider).points)
-    assert counts == {"features": 1, "learn_cv": 1, "learn_predict": 1, "learn_tables": 1,
-                      "learn_figures": 1, "sweep_summary": 1, "all": 1}, counts
+    wider = "features.directions=8,16,4"
+    counts = job_counts(dry_run(MINIMAL_LEARNING, wider, cwd=work))
+    new = plan(wider).points[-1].module
+    assert f"{new}_features" in counts and f"{new}_learn_cv" in counts, counts
+    # only the new point's jobs (its upstream is shared), the summary and `all`
+    assert {r for r in counts if not r.startswith(f"{new}_")} == {"sweep_summary", "all"}, counts
+    assert not {f"{new}_{r}" for r in ("mesh", "icr", "cage", "physics")} & set(counts)

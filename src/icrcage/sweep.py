@@ -62,10 +62,11 @@ STAGES: dict[str, Stage] = {
                  ignore=("icr.thetas", "icr.objects", "icr.figure_theta")),
     "report": Stage(("report", "icr.thetas", "icr.objects", "icr.figure_theta"), ("icr",),
                     ("tables", "figures", "logs/report")),
-    "cage": Stage(("cage", "features.contacts"), (),
+    "cage": Stage(("cage", "features.contacts", "features.silhouettes"), (),
                   ("@cage.out_dir", "@cage.figures_dir", "logs/cage"), ignore=("cage.objects",)),
-    # physics_correlations, in this stage's folders, reads the feature table: so the whole
-    # features section and the cages enter (the table also reads D_P, this stage's own)
+    # physics_correlations, in this stage's folders, reads the feature table (which reads D_P,
+    # this stage's own): so the whole features section and the cages enter, and a features key
+    # reruns the simulations too (correct, not the least work)
     "physics": Stage(("physics", "features"), ("cage",),
                      ("@physics.out_dir", "@physics.tables_dir", "@physics.figures_dir",
                       "logs/physics"), ignore=("physics.objects",)),

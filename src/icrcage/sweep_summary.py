@@ -5,7 +5,7 @@ re-plans the sweep (:func:`icrcage.sweep.plan`, the same folders the workflow us
 for every point, the headline figures of each stage that ran (:data:`HEADLINES`): Tables 1–2
 (best ICR sizes, reference times, speed-ups), Tables 6–7 (loss = ``rmse_scaled``, the thesis's
 OpenNN loss, and correlation per network / dataset), Table 11 (change per feature and its
-Spearman ρ against the thesis's), f_pc of the feature table. It writes
+Spearman ρ against the thesis's), f_pc and D_P of the feature table. It writes
 ``results/sweeps/<name>/summary.{csv,md}``, ``figures/<figure>.png`` (the figure against the first
 swept key, a line per value of the others), ``points/<point>/<stage>`` links to the point's stage
 folders, and one MLflow run per point (tagged with the sweep and its values, the headline figures
@@ -91,20 +91,29 @@ def learn_headlines(folder: Path, cfg: Mapping) -> dict[str, float]:
     return out
 
 
+#: columns of the feature table summarised by their count, mean and standard deviation:
+#: f_pc (partial cages) and D_P (the physics stage's labels), where those stages ran
+FEATURE_COLUMNS = {"f_pc": "f_pc", "label_D_P": "D_P"}
+
+
 def features_headlines(folder: Path, cfg: Mapping) -> dict[str, float]:
-    """f_pc of the feature table: grasps with a value, mean, standard deviation."""
-    import pandas as pd
+    """f_pc and D_P of the feature table: grasps with a value, mean, standard deviation."""
+    import pyarrow.parquet as pq
 
     table = (folder / sweeps._relative_to_results(cfg["features"]["out_dir"], "features.out_dir")
              / "features.parquet")
     if not table.is_file():
         return {}
-    columns = pd.read_parquet(table, columns=None).columns
-    if "f_pc" not in columns:
-        return {}
-    f_pc = pd.read_parquet(table, columns=["f_pc"])["f_pc"].dropna()
-    return {"f_pc.count": float(len(f_pc)), "f_pc.mean": float(f_pc.mean()),
-            "f_pc.std": float(f_pc.std())}
+    present = [c for c in FEATURE_COLUMNS if c in pq.read_schema(table).names]
+    data = pq.read_table(table, columns=present).to_pandas()
+    out: dict[str, float] = {}
+    for column in present:
+        values = data[column].dropna()
+        if len(values):
+            name = FEATURE_COLUMNS[column]
+            out.update({f"{name}.count": float(len(values)), f"{name}.mean": float(values.mean()),
+                        f"{name}.std": float(values.std())})
+    return out
 
 
 #: stage -> what it contributes to the summary (from its folder and the point's config).
@@ -149,13 +158,15 @@ def headline_columns(table, plan: sweeps.Sweep) -> list[str]:
 def write_figures(table, plan: sweeps.Sweep, folder: Path, dpi: int = 100) -> list[Path]:
     """One PNG per headline figure: its value against the first swept key, a line per value of
     the other keys."""
+    from pandas.api.types import is_bool_dtype, is_numeric_dtype
+
     from icrcage.plotting import pyplot, save_png
 
     plt = pyplot()
     x_key = plan.axes[0].key
     others = [a.key for a in plan.axes[1:]]
     x_values = list(dict.fromkeys(table[x_key]))
-    numeric_x = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in x_values)
+    numeric_x = is_numeric_dtype(table[x_key]) and not is_bool_dtype(table[x_key])
     groups = table.groupby(others, sort=False) if others else [((), table)]
     paths = []
     for column in headline_columns(table, plan):

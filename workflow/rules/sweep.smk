@@ -19,7 +19,12 @@ if SWEEP is not None:
                 f"{SWEEP.dir}/summary.csv", caption="../report/sweep.rst", category="Sweep"
             ),
             md=f"{SWEEP.dir}/summary.md",
-            figures=directory(f"{SWEEP.dir}/figures"),
+            figures=report(
+                directory(f"{SWEEP.dir}/figures"),
+                patterns=["{headline}.png"],
+                caption="../report/sweep_figures.rst",
+                category="Sweep",
+            ),
         log:
             f"{SWEEP.dir}/logs/summary.log",
         params:
