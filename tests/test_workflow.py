@@ -536,7 +536,7 @@ def test_quick_rerun_triggers(quick_run):
     assert dry_run("experiment=quick learn.best_grasps.k=10", cwd=work) == {
         "learn_figures": 1, "all": 1}
     # a fixed object's own config section: that mesh and what reads it (its params changed)
-    assert dry_run("experiment=quick mesh.objects.sphere_s.radius=2.0", cwd=work) == {
+    assert dry_run("experiment=quick mesh.objects.sphere_s.grid=5", cwd=work) == {
         "mesh": 1, "icr": 6, "tables": 1, "figures": 1, "all": 1}
     # ... and again when a polygon it reads changes (its content: Snakemake compares checksums
     # of newer inputs; last, as it leaves the copy out of date)
