@@ -107,6 +107,17 @@ class FeatureSettings:
     threads: int = 1
     max_opening: float | None = None
 
+    @classmethod
+    def from_section(cls, section: dict) -> FeatureSettings:
+        """The feature parameters of a (merged) config section ``features``, checked."""
+        s = cls(
+            theta_deg=section["theta_deg"], directions=section["directions"],
+            curvature_radius=section["curvature_radius"], icr_radius=section["icr_radius"],
+            bbox=section["bbox"], threads=section["threads"], max_opening=section["max_opening"],
+        )
+        s.check()
+        return s
+
     def check(self) -> None:
         """Raise UserError for an impossible value."""
         if not (isinstance(self.theta_deg, (int, float)) and 0 < self.theta_deg < 90):

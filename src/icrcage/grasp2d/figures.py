@@ -118,11 +118,10 @@ def mobility_figure(objects: dict, section: dict, path: Path, dpi: int = 100) ->
     import shapely
 
     from .contacts import contact_points
-    from .features import linear_mobility, linear_mobility_sets, unit_directions
+    from .features import FeatureSettings, linear_mobility, linear_mobility_sets, unit_directions
     from .objects import check_polygon, rotate
-    from .stage import settings_of
 
-    settings = settings_of(section)
+    settings = FeatureSettings.from_section(section)
     n, offset = section["contacts"]["n"], float(section["contacts"]["offset"])
     entries = [e for e in section["figures"].get("mobility") or [] if e.get("object") in objects]
     plt = pyplot()
@@ -247,8 +246,7 @@ def smoothing_figure(objects: dict, section: dict, path: Path, dpi: int = 100) -
     from matplotlib.patches import Rectangle
 
     from .contacts import contact_points
-    from .features import compute_features
-    from .stage import settings_of
+    from .features import FeatureSettings, compute_features
 
     plt = pyplot()
     count = int(section["figures"].get("smoothing_objects", 4))
@@ -259,7 +257,7 @@ def smoothing_figure(objects: dict, section: dict, path: Path, dpi: int = 100) -
         ax.text(0.5, 0.5, "no unknown (silhouette) objects", ha="center", va="center")
         ax.axis("off")
         return save_png(fig, path, dpi)
-    settings = settings_of(section)
+    settings = FeatureSettings.from_section(section)
     n, offset = section["contacts"]["n"], float(section["contacts"]["offset"])
     fig, axes = plt.subplots(3, len(chosen), figsize=(3.6 * len(chosen), 10.5), squeeze=False)
     for col, obj in enumerate(chosen):

@@ -93,13 +93,7 @@ def merged(section: dict | None) -> dict:
 
 def settings_of(section: dict) -> FeatureSettings:
     """The feature parameters of a (merged) section, checked."""
-    s = FeatureSettings(
-        theta_deg=section["theta_deg"], directions=section["directions"],
-        curvature_radius=section["curvature_radius"], icr_radius=section["icr_radius"],
-        bbox=section["bbox"], threads=section["threads"], max_opening=section["max_opening"],
-    )
-    s.check()
-    return s
+    return FeatureSettings.from_section(section)
 
 
 def _contact_settings(section: dict) -> tuple[int, float]:

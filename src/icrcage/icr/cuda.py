@@ -43,6 +43,7 @@ from importlib import resources
 import numpy as np
 
 from ..errors import UserError
+from .levels import level_record, log_level
 
 log = logging.getLogger("icrcage.icr")
 
@@ -454,8 +455,6 @@ def run_on(dev: Device, el, cos2: float, limit, found: list | None = None, max2:
       As the engine's other back-ends: level records, (n,) int64 best 3Q per element (-1: none),
       whether the run stopped at the fixpoint, and the seconds until S^0 was complete.
     """
-    from .engine import _level_record, _log_level
-
     n, k, d = el.points.shape
     p = plan(n, k, d, el.indices.size)
     w, rows = p.w, p.rows
@@ -516,8 +515,8 @@ def run_on(dev: Device, el, cos2: float, limit, found: list | None = None, max2:
             key = int(stats[ST_KEY])
             ij = int(stats[ST_IJ])
             i, j = ij >> 32, ij & 0xFFFFFFFF
-            _log_level(h, count, key)
-            levels.append(_level_record(h, count, key, i, j, int(stats[ST_N1]), int(stats[ST_N2])))
+            log_level(h, count, key)
+            levels.append(level_record(h, count, key, i, j, int(stats[ST_N1]), int(stats[ST_N2])))
             if found is not None:
                 found.append(_collect(dev, pairs, n, w, rows, count))
             if int(stats[ST_GROW]) == 0:

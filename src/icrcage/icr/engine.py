@@ -46,6 +46,7 @@ import numpy as np
 from ..errors import UserError
 from ..geometry.force_closure import cos2_of
 from .elements import Elements
+from .levels import level_record, log_level
 
 log = logging.getLogger("icrcage.icr")
 
@@ -113,11 +114,6 @@ class ICRResult:
 
 def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-
-
-def _level_record(h, count, key, i, j, n1, n2) -> dict:
-    return {"h": int(h), "pairs": int(count),
-            "best": {"i": int(i), "j": int(j), "n1": int(n1), "n2": int(n2), "q": key / 3.0}}
 
 
 def _pick_best(levels: list) -> dict | None:
@@ -261,10 +257,6 @@ def warm_up(backend: str = "cpu", threads: int | None = None) -> None:
         log.setLevel(level)
 
 
-def _log_level(h, count, key):
-    log.info("level h=%d: %d ICR pairs, best Q %.2f", h, count, key / 3.0)
-
-
 def _run_reference(el: Elements, theta_deg, cos2, threads, limit, found=None, max2=math.inf):
     from . import _kernels as k
 
@@ -287,8 +279,8 @@ def _run_reference(el: Elements, theta_deg, cos2, threads, limit, found=None, ma
         count, key, i, j = k.reference_find(a_ptr, a_word, a_bits, a_size, s, element_key, paired)
         if count == 0:
             break
-        _log_level(h, count, key)
-        levels.append(_level_record(h, count, key, i, j, a_size[i], a_size[j]))
+        log_level(h, count, key)
+        levels.append(level_record(h, count, key, i, j, a_size[i], a_size[j]))
         if found is not None:
             found.append(k.reference_collect(a_ptr, a_word, a_bits, s, count))
         a_ptr, a_word, a_bits, new_size = k.reference_update_a(
@@ -510,8 +502,8 @@ def _run_cpu(el: Elements, theta_deg, cos2, threads, limit, found=None, max2=mat
         cand = np.flatnonzero(row_key == key)
         pick = cand[np.lexsort((row_j[cand], row_i[cand]))[0]]
         i, j = int(row_i[pick]), int(row_j[pick])
-        _log_level(h, count, key)
-        levels.append(_level_record(h, count, key, i, j, size_h[inv[i]], size_h[inv[j]]))
+        log_level(h, count, key)
+        levels.append(level_record(h, count, key, i, j, size_h[inv[i]], size_h[inv[j]]))
         if found is not None:
             found.append(k.collect_pairs(pairs, mask, order, count))
         if np.array_equal(size_next[active], size_h[active]):
