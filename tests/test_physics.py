@@ -155,6 +155,23 @@ def test_defaults_mirror_the_config_file():
     assert yaml.safe_load(path.read_text()) == DEFAULTS
 
 
+def test_labels_are_the_same_in_a_fresh_process(tmp_path):
+    """A job in another process (other memory addresses, nothing run before) gives the same
+    rows bit for bit."""
+    import pandas as pd
+
+    grasps = ([6, 12, 37, 45, 9], [64, 62, 87, 84, 65])
+    here = labels((np.array(grasps[0]), np.array(grasps[1])), trials=6)
+    out = tmp_path / "t.parquet"
+    code = ("import numpy as np; from icrcage.physics.stage import compute_object; "
+            f"t, _ = compute_object({{'trials': 6}}, 'square', grasps=(np.array({grasps[0]}), "
+            f"np.array({grasps[1]})), progress=False); t.to_parquet({str(out)!r})")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+    there = pd.read_parquet(out)
+    assert (here["successes"] > 0).sum() >= 3
+    pd.testing.assert_frame_equal(here, there, check_exact=True)
+
+
 # ---- bad input --------------------------------------------------------------------------------
 
 
