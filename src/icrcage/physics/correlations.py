@@ -107,8 +107,11 @@ def correlation_figure(frame, path: Path, dpi: int) -> Path:
     width = 0.8 / len(KINDS)
     for k, name in enumerate(KINDS):
         sub = frame[frame["objects"] == name].set_index("feature").reindex(features)
-        ax.bar(np.arange(len(features)) + (k - 1) * width, sub["rho"].fillna(0.0), width,
+        x = np.arange(len(features)) + (k - 1) * width
+        ax.bar(x, sub["rho"].fillna(0.0), width,
                label=f"{name} ({int(sub['grasps'].max()) if len(sub) else 0} grasps)")
+        for xk in x[sub["rho"].isna().to_numpy()]:  # too few grasps or a constant column
+            ax.text(xk, 0.01, "n/a", rotation=90, ha="center", va="bottom", fontsize=6)
     ax.axhline(0.0, color="k", lw=0.6)
     ax.set_xticks(np.arange(len(features)), features)
     ax.set_ylabel("Spearman's rho with D_P")
