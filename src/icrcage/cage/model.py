@@ -301,6 +301,18 @@ def states_gap(states, hrel, cx, cy, hull):
 
 
 @nb.njit(cache=True)
+def first_goal_state(states, rel, hrel, cx, cy, poly, hull, r2, radius):
+    """Index of the first row of ``states`` (n, 3) that is out of cage (gap > ``radius``) and
+    valid, -1 if none: the goal sampler's test, validity checked only where out of cage."""
+    for i in range(states.shape[0]):
+        x, y, th = states[i, 0], states[i, 1], states[i, 2]
+        if state_gap(x, y, th, hrel, cx, cy, hull) > radius and \
+                state_valid(x, y, th, rel, cx, cy, poly, r2):
+            return i
+    return -1
+
+
+@nb.njit(cache=True)
 def path_valid_edges(path, rel, cx, cy, poly, r2, rho_max, resolution):
     """(k - 1,) bool: whether each edge of ``path`` (k, 3) is a valid motion."""
     out = np.empty(max(path.shape[0] - 1, 0), dtype=np.bool_)
@@ -596,6 +608,12 @@ class Formation:
         gap = states_gap(np.ascontiguousarray(states, dtype=np.float64), self.hull_rel,
                          self.centre[0], self.centre[1], self.obj.hull)
         return gap > self.radius
+
+    def first_goal(self, states: np.ndarray) -> int:
+        """Index of the first of ``states`` (n, 3) out of cage and valid, -1 if none."""
+        return int(first_goal_state(np.ascontiguousarray(states, dtype=np.float64), self.rel,
+                                    self.hull_rel, self.centre[0], self.centre[1],
+                                    self.obj.vertices, self.obj.hull, self.r2, self.radius))
 
     def edges_valid(self, path: np.ndarray) -> np.ndarray:
         return path_valid_edges(np.ascontiguousarray(path, dtype=np.float64), self.rel,

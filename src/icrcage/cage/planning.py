@@ -172,10 +172,9 @@ def sample_goal_state(f: Formation, rng: np.random.Generator, batch: int = 32) -
     for _ in range(1000):
         cand = np.column_stack([rng.uniform(-b, b, batch), rng.uniform(-b, b, batch),
                                 rng.uniform(-math.pi, math.pi, batch)])
-        ok = f.states_out_of_cage(cand) & f.states_valid(cand)
-        hit = np.flatnonzero(ok)
-        if len(hit):
-            x, y, th = cand[hit[0]]
+        hit = f.first_goal(cand)
+        if hit >= 0:
+            x, y, th = cand[hit]
             return float(x), float(y), float(th)
     raise RuntimeError("no out-of-cage state found in the box")  # pragma: no cover
 
