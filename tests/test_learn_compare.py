@@ -145,9 +145,11 @@ def test_written_files_reload_and_match(tmp_path):
     assert back["n"] == res["n"] and back["names"] == res["names"]
     md = paths[1].read_text()
     assert md.startswith("# D_a^2 against P_a")
-    assert "| D_a^2 \\ P_a | worst | bad | mediocre | good | best | total |" in md
-    assert "| worst | 1 | 1 | 0 | 0 | 0 | 2 |" in md
-    assert "| good | 0.3333 | 1.0000 | 0.5000 | 1 |" in md
+    rows = [[c.strip() for c in line.strip("|").split("|")]
+            for line in md.splitlines() if line.startswith("|")]  # cells, padding aside
+    assert ["D_a^2 \\ P_a", "worst", "bad", "mediocre", "good", "best", "total"] in rows
+    assert ["worst", "1", "1", "0", "0", "0", "2"] in rows
+    assert ["good", "0.3333", "1.0000", "0.5000", "1"] in rows
     assert f"RMSE of the values: {res['rmse']:.4f}" in md and "n (common grasps): 8" in md
 
 

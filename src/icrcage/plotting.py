@@ -10,6 +10,10 @@ from __future__ import annotations
 import io
 from pathlib import Path
 
+#: The fill and outline of an object's polygon in every 2D figure (grasp2d, learn).
+POLYGON_FACE = (0.55, 0.70, 0.95)
+POLYGON_EDGE = (0.15, 0.30, 0.70)
+
 
 def pyplot():
     """``matplotlib.pyplot`` on the Agg backend."""
@@ -23,7 +27,7 @@ def pyplot():
 
 def save_png(fig, path, dpi: float) -> Path:
     """Write ``fig`` to ``path`` as PNG at ``dpi`` (atomically), close it, return the path."""
-    from icrcage.mesh.io import atomic_write
+    from icrcage.outputs import atomic_write
 
     path = Path(path)
     buf = io.BytesIO()
@@ -33,3 +37,21 @@ def save_png(fig, path, dpi: float) -> Path:
         pyplot().close(fig)
     atomic_write(path, buf.getvalue())
     return path
+
+
+def draw_polygon(ax, vertices, alpha: float = 1.0) -> None:
+    """Draw a closed polygon ``vertices`` : (m, 2) float filled on ``ax``, framed with a 12 % margin.
+
+    The axes get an equal aspect and no ticks.
+    """
+    from matplotlib.patches import Polygon as Patch
+
+    ax.add_patch(Patch(vertices, closed=True, facecolor=POLYGON_FACE, edgecolor=POLYGON_EDGE,
+                       lw=1.0, alpha=alpha))
+    ax.set_aspect("equal")
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    pad = 0.12 * float(max(hi - lo))
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    ax.set_xticks([])
+    ax.set_yticks([])

@@ -25,14 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
-from icrcage.plotting import pyplot, save_png
+from icrcage.plotting import POLYGON_EDGE, draw_polygon, pyplot, save_png
 
 from .labels import SYNTHETIC
 
 log = logging.getLogger("icrcage.grasp2d")
 
-BLUE = (0.55, 0.70, 0.95)
-EDGE_BLUE = (0.15, 0.30, 0.70)
 MOBILITY_COLOURS = {0: (0.10, 0.70, 0.20), 1: (0.98, 0.80, 0.05), 2: (0.90, 0.10, 0.10)}
 
 
@@ -52,20 +50,6 @@ def figure_names(section: dict, names: list[str]) -> list[str]:
     return out
 
 
-def _draw_polygon(ax, vertices: np.ndarray, alpha: float = 1.0) -> None:
-    from matplotlib.patches import Polygon as Patch
-
-    ax.add_patch(Patch(vertices, closed=True, facecolor=BLUE, edgecolor=EDGE_BLUE, lw=1.0,
-                       alpha=alpha))
-    ax.set_aspect("equal")
-    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
-    pad = 0.12 * float(max(hi - lo))
-    ax.set_xlim(lo[0] - pad, hi[0] + pad)
-    ax.set_ylim(lo[1] - pad, hi[1] + pad)
-    ax.set_xticks([])
-    ax.set_yticks([])
-
-
 def objects_figure(objects: list, title: str, path: Path, dpi: int = 100) -> Path:
     """Figures 14 / 15: the objects in a grid, each in its own frame."""
     plt = pyplot()
@@ -80,7 +64,7 @@ def objects_figure(objects: list, title: str, path: Path, dpi: int = 100) -> Pat
     for ax in axes.ravel():
         ax.axis("off")
     for ax, obj in zip(axes.ravel(), objects):
-        _draw_polygon(ax, obj.vertices)
+        draw_polygon(ax, obj.vertices)
         ax.axis("on")
         ax.set_title(obj.name, fontsize=8)
     fig.suptitle(title, fontsize=9)
@@ -97,7 +81,7 @@ def contacts_figure(obj, contacts, path: Path, dpi: int = 100) -> Path:
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(4.5, 4.5))
     v = obj.vertices
-    _draw_polygon(ax, v)
+    draw_polygon(ax, v)
     length = _normal_length(v)
     P, N = contacts.points, contacts.normals
     segs = np.stack([P, P + length * N], axis=1)
@@ -141,7 +125,7 @@ def mobility_figure(objects: dict, section: dict, path: Path, dpi: int = 100) ->
         a, b = int(e["i"]), int(e["j"])
         poly = shapely.Polygon(v)
         count = linear_mobility_sets(poly, c, settings, a, b)
-        _draw_polygon(ax, v)
+        draw_polygon(ax, v)
         centre = np.array([poly.centroid.x, poly.centroid.y])
         size = float(np.max(v.max(axis=0) - v.min(axis=0)))
         for k in range(len(R)):
@@ -213,7 +197,7 @@ def ds_grasps_figure(table, objects: dict, section: dict, path: Path, dpi: int =
         if len(rows) > per:
             rows = rows.iloc[np.sort(rng.choice(len(rows), per, replace=False))]
         rows = rows.sort_values(col)  # best grasps drawn last, on top
-        _draw_polygon(ax, objects[name].vertices, alpha=0.6)
+        draw_polygon(ax, objects[name].vertices, alpha=0.6)
         segs = np.stack([rows[["pa_x", "pa_y"]].to_numpy(), rows[["pb_x", "pb_y"]].to_numpy()],
                         axis=1)
         lc = LineCollection(segs, cmap=cmap, linewidths=0.8)
@@ -273,7 +257,7 @@ def smoothing_figure(objects: dict, section: dict, path: Path, dpi: int = 100) -
         centre = c_raw.points[k]
 
         ax = axes[0, col]
-        _draw_polygon(ax, smooth, alpha=0.35)
+        draw_polygon(ax, smooth, alpha=0.35)
         ax.plot(np.r_[raw[:, 0], raw[0, 0]], np.r_[raw[:, 1], raw[0, 1]], color="0.4", lw=0.6)
         ax.add_patch(Rectangle(centre - half, 2 * half, 2 * half, fill=False, ec="red", lw=1))
         ax.set_title(f"{obj.name}: {len(raw)} raw / {len(smooth)} smoothed vertices", fontsize=8)
@@ -283,7 +267,7 @@ def smoothing_figure(objects: dict, section: dict, path: Path, dpi: int = 100) -
         ax.plot(np.r_[raw[:, 0], raw[0, 0]], np.r_[raw[:, 1], raw[0, 1]], color="0.45", lw=1.0,
                 label="raw contour")
         ax.plot(np.r_[smooth[:, 0], smooth[0, 0]], np.r_[smooth[:, 1], smooth[0, 1]],
-                color=EDGE_BLUE, lw=1.2, label="smoothed")
+                color=POLYGON_EDGE, lw=1.2, label="smoothed")
         for c, colour in ((c_raw, "red"), (c_s, "black")):
             segs = np.stack([c.points, c.points + length * c.normals], axis=1)
             ax.add_collection(LineCollection(segs, colors=colour, linewidths=1.0))

@@ -324,21 +324,24 @@ def datasets_rows(info: dict) -> list[dict]:
 
 def datasets_markdown(info: dict) -> str:
     """``datasets.md``: the dataset sizes and, for D_S, per-object counts and the explanation."""
-    lines = ["# Label datasets of the feature table", ""]
-    lines += ["| dataset | grasps | non-zero | zero | thesis grasps | thesis non-zero | thesis zero |",
-              "|---|---:|---:|---:|---:|---:|---:|"]
-    for r in datasets_rows(info):
-        lines.append("| " + " | ".join(str(r[k]) for k in (
-            "dataset", "grasps", "nonzero", "zero", "thesis_grasps", "thesis_nonzero",
-            "thesis_zero")) + " |")
+    import pandas as pd
+
+    from icrcage.markdown import document, pipe_table
+
+    shown = {"dataset": "dataset", "grasps": "grasps", "nonzero": "non-zero", "zero": "zero",
+             "thesis_grasps": "thesis grasps", "thesis_nonzero": "thesis non-zero",
+             "thesis_zero": "thesis zero"}
+    sizes = pd.DataFrame(datasets_rows(info), columns=list(shown)).rename(columns=shown)
+    parts = [pipe_table(sizes, ["left"] + ["right"] * (len(shown) - 1))]
     ds = info["ds"]
     if ds is not None:
-        lines += ["", "## D_S per object", "", "| object | zero | non-zero |", "|---|---:|---:|"]
-        for name, v in ds["per_object"].items():
-            lines.append(f"| {name} | {v['zero']} | {v['nonzero']} |")
-        lines += ["", "## Why D_S differs from the thesis", ""]
-        lines += [f"- {text}" for text in ds["explanation"]]
-    return "\n".join(lines) + "\n"
+        per_object = pd.DataFrame([(name, v["zero"], v["nonzero"])
+                                   for name, v in ds["per_object"].items()],
+                                  columns=["object", "zero", "non-zero"])
+        parts += ["## D_S per object", pipe_table(per_object, ["left", "right", "right"]),
+                  "## Why D_S differs from the thesis",
+                  "\n".join(f"- {text}" for text in ds["explanation"])]
+    return document("Label datasets of the feature table", *parts)
 
 
 def _csv_text(rows: list[dict]) -> str:

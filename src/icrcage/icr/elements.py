@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import UserError
+from ..geometry.edges import edge_groups
 
 #: A triangle whose doubled area is below this fraction of its longest edge squared has no usable
 #: normal: it is counted as degenerate and never joins an ICR.
@@ -111,10 +112,8 @@ def face_adjacency_pairs(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """
     faces = np.asarray(faces, dtype=np.int64)
     n = faces.shape[0]
-    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
     owner = np.repeat(np.arange(n, dtype=np.int64), 3)
-    _, edge_id = np.unique(edges, axis=0, return_inverse=True)
-    edge_id = edge_id.ravel()
+    _, edge_id, _ = edge_groups(faces)
     order = np.lexsort((owner, edge_id))
     edge_id, owner = edge_id[order], owner[order]
     starts = np.flatnonzero(np.r_[True, edge_id[1:] != edge_id[:-1]])

@@ -113,8 +113,7 @@ def draw_best_grasps(object_json: dict, predictions: Mapping[str, pd.DataFrame],
     from matplotlib.collections import LineCollection
     from matplotlib.colors import BoundaryNorm, ListedColormap
 
-    from icrcage.grasp2d.figures import _draw_polygon
-    from icrcage.plotting import pyplot
+    from icrcage.plotting import draw_polygon, pyplot
 
     name, kind, vertices, points = _object_geometry(object_json)
     if not predictions:
@@ -140,7 +139,7 @@ def draw_best_grasps(object_json: dict, predictions: Mapping[str, pd.DataFrame],
     cmap = ListedColormap(plt.get_cmap("plasma")(np.linspace(0.0, 0.8, int(k))))
     norm = BoundaryNorm(np.arange(0.5, int(k) + 1.5), cmap.N)  # one colour per rank
     for ax, (dataset, best) in zip(panels, chosen.items()):
-        _draw_polygon(ax, vertices, alpha=0.6)
+        draw_polygon(ax, vertices, alpha=0.6)
         ax.plot(points[:, 0], points[:, 1], ".", color="0.35", ms=2.5)
         drawn = best.iloc[::-1]  # the best grasp last, on top
         i, j = drawn["i"].to_numpy(), drawn["j"].to_numpy()

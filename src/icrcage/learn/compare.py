@@ -219,32 +219,32 @@ def read_comparison(path) -> dict:
 
 def comparison_markdown(result: dict, title: str | None = None) -> str:
     """``<stem>.md``: title, confusion matrix, per-class precision/recall/F1, RMSE, n."""
+    from icrcage.markdown import document, pipe_table
+
     name_a, name_b = result["names"]
     conf, per = result["confusion"], result["f1"]
     title = title or f"{name_a} against {name_b}: confusion matrix and F1"
-    lines = [f"# {title}", "",
-             f"{result['n']} common grasps; rows: classes of {name_a} (the reference), columns: "
-             f"classes of {name_b}. Classes (thesis Figure 17): worst < 0.1 <= bad < 0.35 <= "
-             "mediocre <= 0.65 < good <= 0.9 < best.", "",
-             f"| {name_a} \\ {name_b} | " + " | ".join(CLASSES) + " | total |",
-             "|---|" + "---:|" * (len(CLASSES) + 1)]
-    for cls, counts in conf.iterrows():
-        cells = [str(int(v)) for v in counts.to_numpy()]
-        lines.append(f"| {cls} | " + " | ".join(cells) + f" | {int(counts.sum())} |")
-    totals = [str(int(v)) for v in conf.sum(axis=0).to_numpy()]
-    lines.append("| total | " + " | ".join(totals) + f" | {int(conf.to_numpy().sum())} |")
-    lines += ["", "| class | precision | recall | F1 | support |", "|---|---:|---:|---:|---:|"]
-    for rec in per.to_dict("records"):
-        lines.append(f"| {rec['class']} | {rec['precision']:.4f} | {rec['recall']:.4f} | "
-                     f"{rec['f1']:.4f} | {int(rec['support'])} |")
-    lines += ["",
-              f"- macro F1 (the thesis's Avg. F1): {result['macro_f1']:.4f}",
-              f"- accuracy (same class): {result['accuracy']:.4f}",
-              f"- RMSE of the values: {result['rmse']:.4f}",
-              f"- RMSE of the class values (0, 0.25, 0.5, 0.75, 1; the thesis's Tables 3–5): "
-              f"{result['rmse_class_values']:.4f}",
-              f"- n (common grasps): {result['n']}", ""]
-    return "\n".join(lines)
+    matrix = conf.astype(int)
+    matrix["total"] = matrix.sum(axis=1)
+    matrix.loc["total"] = matrix.sum(axis=0)
+    matrix = matrix.rename_axis(f"{name_a} \\ {name_b}").reset_index()
+    scores = pd.DataFrame({
+        "class": per["class"].astype(str),
+        **{name: [f"{v:.4f}" for v in per[key]]
+           for name, key in (("precision", "precision"), ("recall", "recall"), ("F1", "f1"))},
+        "support": per["support"].astype(int)})
+    legend = (f"{result['n']} common grasps; rows: classes of {name_a} (the reference), columns: "
+              f"classes of {name_b}. Classes (thesis Figure 17): worst < 0.1 <= bad < 0.35 <= "
+              "mediocre <= 0.65 < good <= 0.9 < best.")
+    notes = [f"- macro F1 (the thesis's Avg. F1): {result['macro_f1']:.4f}",
+             f"- accuracy (same class): {result['accuracy']:.4f}",
+             f"- RMSE of the values: {result['rmse']:.4f}",
+             f"- RMSE of the class values (0, 0.25, 0.5, 0.75, 1; the thesis's Tables 3–5): "
+             f"{result['rmse_class_values']:.4f}",
+             f"- n (common grasps): {result['n']}"]
+    return document(title, legend,
+                    pipe_table(matrix, ["left"] + ["right"] * (len(matrix.columns) - 1)),
+                    pipe_table(scores, ["left"] + ["right"] * 4), "\n".join(notes))
 
 
 def write_comparison(result: dict, out_dir, stem: str, title: str | None = None) -> list[Path]:
@@ -253,7 +253,7 @@ def write_comparison(result: dict, out_dir, stem: str, title: str | None = None)
     The CSV is tidy (:data:`CSV_COLUMNS`; :func:`read_comparison` reads it back), the Markdown is
     :func:`comparison_markdown` (``title`` replaces its default title line).
     """
-    from icrcage.mesh.io import atomic_write
+    from icrcage.outputs import atomic_write
 
     out_dir = Path(out_dir)
     csv_path, md_path = out_dir / f"{stem}.csv", out_dir / f"{stem}.md"

@@ -392,13 +392,15 @@ def _fmt(v) -> str:
 
 
 def markdown(frame, title: str, notes: list[str] = ()) -> str:
-    """A GitHub pipe table of ``frame`` with a title and notes."""
-    cols = [str(c) for c in frame.columns]
-    lines = [f"# {title}", "", "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    for row in frame.itertuples(index=False):
-        lines.append("| " + " | ".join(_fmt(v) for v in row) + " |")
-    lines += ["", *[f"- {n}" for n in notes]]
-    return "\n".join(lines) + "\n"
+    """A GitHub pipe table of ``frame`` with a title and notes (floats with 4 decimals)."""
+    import pandas as pd
+
+    from icrcage.markdown import document, pipe_table
+
+    shown = pd.DataFrame([[_fmt(v) for v in row] for row in frame.itertuples(index=False)],
+                         columns=[str(c) for c in frame.columns])
+    notes = "\n".join(f"- {n}" for n in notes)
+    return document(title, pipe_table(shown), *([notes] if notes else []))
 
 
 def write_table(frame, out_dir, name: str, title: str, notes: list[str] = ()) -> list[Path]:
@@ -500,7 +502,7 @@ def comparisons(section: dict, features: dict, table, out_dir) -> list[Path]:
     and each dataset's labels against its out-of-fold predictions (P_<dataset>)."""
     import pandas as pd
 
-    from icrcage.mesh.io import atomic_write
+    from icrcage.outputs import atomic_write
 
     from .compare import compare_sources, write_comparison
 
@@ -653,11 +655,10 @@ def _unrated_figure(object_json: dict, datasets: list[str], path: Path, dpi: int
     """The object alone, with why no network rates it (instead of its best-grasp panels)."""
     import numpy as np
 
-    from icrcage.grasp2d.figures import _draw_polygon
-    from icrcage.plotting import pyplot, save_png
+    from icrcage.plotting import draw_polygon, pyplot, save_png
 
     fig, ax = pyplot().subplots(figsize=(3.2, 3.4))
-    _draw_polygon(ax, np.asarray(object_json["vertices"], dtype=np.float64), alpha=0.6)
+    draw_polygon(ax, np.asarray(object_json["vertices"], dtype=np.float64), alpha=0.6)
     ax.set_title(f"{object_json.get('name', '')}: no prediction", fontsize=9)
     ax.text(0.5, 0.02, f"the networks of {', '.join(datasets)} use a feature\n"
             "this object lacks (learn.predict.fallback=false)", transform=ax.transAxes,

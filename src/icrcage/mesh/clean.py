@@ -14,6 +14,8 @@ import logging
 
 import numpy as np
 
+from icrcage.geometry.edges import edge_groups
+
 __all__ = [
     "merge_vertices",
     "drop_degenerate_faces",
@@ -102,14 +104,6 @@ def drop_duplicate_faces(faces: np.ndarray) -> tuple[np.ndarray, int]:
     return faces[keep], len(faces) - len(keep)
 
 
-def _edge_face_groups(faces: np.ndarray):
-    """Undirected edges of ``faces``: (e, 2) edges, (3n,) edge id of each face edge."""
-    face_edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    edges, edge_of, count = np.unique(face_edges, axis=0, return_inverse=True,
-                                      return_counts=True)
-    return edges, edge_of.reshape(-1), count
-
-
 def drop_nonmanifold_faces(vertices: np.ndarray,
                            faces: np.ndarray) -> tuple[np.ndarray, int, int]:
     """Make every edge shared by at most two faces, keeping the two largest faces on each.
@@ -127,7 +121,7 @@ def drop_nonmanifold_faces(vertices: np.ndarray,
     """
     if len(faces) == 0:
         return faces, 0, 0
-    _, edge_of, count = _edge_face_groups(faces)
+    _, edge_of, count = edge_groups(faces)
     bad_edge = count > 2
     n_bad = int(bad_edge.sum())
     if n_bad == 0:

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from icrcage.geometry.edges import edge_groups
+
 __all__ = ["edge_lengths", "edge_ratio", "topology", "mesh_stats"]
 
 
@@ -56,7 +58,7 @@ def topology(faces: np.ndarray) -> dict:
       exactly two faces), ``watertight`` (closed and consistently wound).
     """
     directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    _, count = np.unique(np.sort(directed, axis=1), axis=0, return_counts=True)
+    _, _, count = edge_groups(faces)
     n_directed_unique = len(np.unique(directed, axis=0)) if len(directed) else 0
     closed = bool(len(count) > 0 and (count == 2).all())
     consistent = n_directed_unique == len(directed)

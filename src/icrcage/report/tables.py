@@ -24,6 +24,7 @@ from typing import Any
 import pandas as pd
 
 from icrcage.errors import UserError
+from icrcage.markdown import pipe_table
 from icrcage.outputs import atomic_write, output_set
 from icrcage.report.published import load_published, report_cfg
 
@@ -366,27 +367,10 @@ pair) equal the published ones. `variants_agree`: every variant found the same b
 """
 
 
-def _pipe_table(shown: pd.DataFrame) -> str:
-    """A GitHub pipe table of string cells, for when ``tabulate`` (pandas' to_markdown) is missing."""
-    cols = list(shown.columns)
-    widths = [max([len(c)] + [len(v) for v in shown[c]]) for c in cols]
-    lines = ["| " + " | ".join(c.ljust(w) for c, w in zip(cols, widths)) + " |",
-             "|" + "|".join("-" * (w + 2) for w in widths) + "|"]
-    for row in shown.itertuples(index=False):
-        lines.append("| " + " | ".join(str(v).ljust(w) for v, w in zip(row, widths)) + " |")
-    return "\n".join(lines)
-
-
 def to_markdown(df: pd.DataFrame, title: str, source: str = "results/icr") -> str:
     """The table as Markdown (pandas ``to_markdown``, GitHub pipes), numbers as the thesis prints them."""
     shown = pd.DataFrame({c: [_fmt(c, v) for v in df[c]] for c in df.columns}, columns=list(df.columns))
-    try:
-        import tabulate  # noqa: F401  (pandas' to_markdown needs it)
-    except ImportError:
-        body = _pipe_table(shown)
-    else:
-        body = shown.to_markdown(index=False, disable_numparse=True) if len(shown) else _pipe_table(shown)
-    return f"# {title}\n\n{body}\n\n{_NOTES.format(source=source)}"
+    return f"# {title}\n\n{pipe_table(shown)}\n\n{_NOTES.format(source=source)}"
 
 
 def write_table(df: pd.DataFrame, out_dir: Path, name: str, title: str,
