@@ -63,8 +63,14 @@ def test_tables_of_two_raters_and_an_identical_copy(tmp_path):
     assert same["rmse"] == 0.0
     alpha = pd.read_csv(t / "survey_alpha.csv").iloc[0]
     assert alpha["raters"] == 3 and alpha["grasps_rated_by_all"] == 8
-    conf = (t / "survey_compare_D_test_alice_vs_D_test_bob.md").read_text()
-    assert "confusion" in conf.lower() or "| worst |" in conf
+    # Table 3 style: the confusion matrix of alice (rows) against bob (columns), read back
+    from icrcage.learn.compare import read_comparison
+
+    conf = read_comparison(t / "survey_compare_D_test_alice_vs_D_test_bob.csv")
+    pair = pairs.loc[("D_test_alice", "D_test_bob")]
+    matrix = conf["confusion"].to_numpy()
+    assert matrix.sum() == pair["n"] == 8
+    assert np.trace(matrix) == round(pair["accuracy"] * 8)
     assert metrics["raters"] == 3
 
 
@@ -90,8 +96,10 @@ def test_no_rater_files_one_line(tmp_path):
     written, _ = write_tables(section, table, pred)
     assert sorted(map(str, written)) == sorted(output_files(section))
     for p in written:
-        if p.suffix == ".md":
-            assert p.read_text().strip().splitlines()[-1] == NO_RATERS
+        if p.suffix == ".md":  # an empty table and the note, one line
+            assert p.read_text().strip().splitlines()[-1] == f"- {NO_RATERS}"
+        else:
+            assert len(p.read_text().splitlines()) == 1  # the header only
 
 
 def test_a_malformed_rater_file_is_one_line(tmp_path):

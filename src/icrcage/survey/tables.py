@@ -142,14 +142,12 @@ def alpha_row(matrix) -> dict:
 
 
 def _write_note(out: Path, stem: str, title: str, columns: list[str], note: str) -> list[Path]:
+    """A table with no rows: the CSV's header, and the Markdown's empty table and its one note."""
     import pandas as pd
 
-    from icrcage.mesh.io import atomic_write
+    from icrcage.learn.stage import write_table
 
-    paths = [out / f"{stem}.csv", out / f"{stem}.md"]
-    atomic_write(paths[0], pd.DataFrame(columns=columns).to_csv(index=False, lineterminator="\n"))
-    atomic_write(paths[1], f"# {title}\n\n{note}\n")
-    return paths
+    return write_table(pd.DataFrame(columns=columns), out, stem, title, [note])
 
 
 RATER_COLUMNS = ["rater", "grasps", "mean_label", "duplicates", "consistency_rmse", "identical_share",
@@ -180,7 +178,8 @@ def write_tables(s: dict, table_path, predictions_path) -> tuple[list[Path], dic
     import pandas as pd
 
     from icrcage.grasp2d.labels import read_label_files
-    from icrcage.learn.compare import class_histogram_figure, compare_sources, write_comparison
+    from icrcage.learn.compare import (CSV_COLUMNS, class_histogram_figure, compare_sources,
+                                       write_comparison)
     from icrcage.learn.stage import read_table, write_table
 
     s = check_section(s)
@@ -222,7 +221,8 @@ def write_tables(s: dict, table_path, predictions_path) -> tuple[list[Path], dic
         va, vb = matrix[a].to_numpy(dtype=np.float64), matrix[b].to_numpy(dtype=np.float64)
         stem = f"survey_compare_{a}_vs_{b}"
         if not (np.isfinite(va) & np.isfinite(vb)).any():
-            written += _write_note(out, stem, f"{a} vs {b}", [], "No common labelled grasps.")
+            written += _write_note(out, stem, f"{a} vs {b}", list(CSV_COLUMNS),
+                                   "No common labelled grasps.")
             pairs.append({"rater_a": a, "rater_b": b, "n": 0})
             continue
         res = compare_sources(va, vb, a, b)
