@@ -177,14 +177,15 @@ FEATURE_SWEEP = "features.directions=8,16"
 def seed_upstream(plain: Path, work: Path, point: sweeps.Point,
                   stages=("mesh", "icr", "report", "cage")) -> None:
     """Copy a plain run's results of ``stages`` into the point's stage folders (same config: the
-    same files), so that the sweep runs only the stages its keys reach."""
+    same files), so that the sweep runs only the stages its keys reach. Copied in DAG order with
+    new times: each stage's files are newer than its inputs (the workflow copy's config files)."""
     for stage in stages:
         for folder in sweeps.STAGES[stage].folders:
             rel = (sweeps._relative_to_results(sweeps._get(point.cfg, folder[1:]), folder)
                    if folder.startswith("@") else folder)
             if (plain / "results" / rel).is_dir():
                 shutil.copytree(plain / "results" / rel, work / point.folders[stage] / rel,
-                                dirs_exist_ok=True)
+                                dirs_exist_ok=True, copy_function=shutil.copy)
 
 
 @pytest.fixture(scope="module")
