@@ -233,3 +233,21 @@ def test_export_averages_duplicates_and_keeps_their_spread(tmp_path):
 
     assert len(read_label_file(tmp_path / "out" / "D_a_b_c_1.csv", {"square": 100, "circle": 100})) == 2
     json.dumps(names)
+
+
+def test_serve_on_a_port_in_use_is_one_line(tmp_path, capsys):
+    import socket
+
+    from icrcage.survey.plan import COLUMNS
+
+    plan = tmp_path / "plan.parquet"
+    small_plan()[list(COLUMNS)].to_parquet(plan)
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        code, out, err = _main(["survey", "serve", "--plan", str(plan), "--db", str(tmp_path / "s.db"),
+                                "--objects-dir", str(objects_dir(tmp_path / "objects2d")),
+                                "--port", str(port)], capsys)
+    assert code == 2 and err.strip().splitlines()[-1] == (
+        f"error: 127.0.0.1:{port}: cannot serve (Address already in use)")

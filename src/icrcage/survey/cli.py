@@ -137,6 +137,7 @@ def serve(survey: dict, plan_file, db, host: str, port: int, objects_dir, log) -
     app = create_app(store, plan, survey["kind"], objects)
     if not 0 < int(port) < 65536:
         raise UserError(f"--port {port}: not a TCP port")
+    _check_address(host, int(port))
     log.info("survey: %s plan %s (%d grasps), database %s, on http://%s:%d/ ; invite raters with "
              "`icrcage survey invite NAME`", survey["kind"], plan_file, len(plan), store.label,
              host, int(port))
@@ -144,10 +145,29 @@ def serve(survey: dict, plan_file, db, host: str, port: int, objects_dir, log) -
     server = uvicorn.Server(config)
     try:
         server.run()
-    except OSError as exc:
-        raise UserError(f"{host}:{port}: cannot serve ({exc.strerror})") from None
+    except (OSError, SystemExit) as exc:  # uvicorn exits when it cannot bind
+        reason = getattr(exc, "strerror", None) or "the server did not start"
+        raise UserError(f"{host}:{port}: cannot serve ({reason})") from None
     if not server.started:
         raise UserError(f"{host}:{port}: the server did not start (is the port in use?)")
+
+
+def _check_address(host: str, port: int) -> None:
+    """UserError (one line) when ``host:port`` cannot be bound (in use, not an address here),
+    before uvicorn tries and logs its own message."""
+    import socket
+
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except socket.gaierror as exc:
+        raise UserError(f"--host {host}: not an address ({exc.strerror})") from None
+    family, kind, proto, _, address = infos[0]
+    with socket.socket(family, kind, proto) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as uvicorn binds
+        try:
+            probe.bind(address)
+        except OSError as exc:
+            raise UserError(f"{host}:{port}: cannot serve ({exc.strerror})") from None
 
 
 if __name__ == "__main__":
