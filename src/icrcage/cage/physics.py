@@ -16,6 +16,11 @@ The ``M`` trials of a grasp run side by side in one pymunk space, each object an
 ``spacing`` apart so that trials never touch; one ``space.step`` advances them all and the
 out-of-cage test runs on all of them at once (numba). Random numbers come from one numpy
 generator per grasp (``seed``): the same seed gives the same trials.
+
+Speed: the shapes, the steps, the kicks and the removals call chipmunk (pymunk's cffi library)
+directly, the calls pymunk's wrappers make in the same order, and the escape test reads the
+bodies' poses in chipmunk's memory (:func:`body_layout`): the same trials as through pymunk's API
+(tests/test_cage_speed.py), about twice as fast (docs/cage.md, *Speed*).
 """
 
 from __future__ import annotations
