@@ -55,3 +55,14 @@ def draw_polygon(ax, vertices, alpha: float = 1.0) -> None:
     ax.set_ylim(lo[1] - pad, hi[1] + pad)
     ax.set_xticks([])
     ax.set_yticks([])
+
+
+def wrapped(text: str, width_in: float, fontsize: float) -> str:
+    """``text`` broken into lines that fit ``width_in`` inches at ``fontsize`` points.
+
+    For titles a figure may be too narrow for (one panel of a per-dataset row); 0.6 em per
+    character bounds DejaVu Sans' mean width (about 0.55 em) from above.
+    """
+    import textwrap
+
+    return textwrap.fill(text, max(20, int(width_in * 72 / (0.6 * fontsize))))

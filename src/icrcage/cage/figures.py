@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from icrcage.plotting import pyplot, save_png
+from icrcage.plotting import pyplot, save_png, wrapped
 
 from .model import Formation, interpolate
 
@@ -36,8 +36,10 @@ def workspace_figure(table, info: dict, section: dict, path: Path) -> Path:
     plt = pyplot()
     obj = info["object"]
     rows = _pick(table)
-    fig, axes = plt.subplots(1, max(len(rows), 1), figsize=(4.2 * max(len(rows), 1), 4.4),
-                             squeeze=False)
+    panels = max(len(rows), 1)
+    # constrained layout keeps the tick labels and the (wrapped) title inside the figure
+    fig, axes = plt.subplots(1, panels, figsize=(4.2 * panels, 4.4), squeeze=False,
+                             layout="constrained")
     radius = float(section["fingers"]["radius"])
     for ax, row in zip(axes[0], rows or [None]):
         v = np.vstack([obj.vertices, obj.vertices[:1]])
@@ -67,9 +69,8 @@ def workspace_figure(table, info: dict, section: dict, path: Path) -> Path:
         b = 2.2 * obj.radius  # the same window on every panel
         ax.set_xlim(obj.centroid[0] - b, obj.centroid[0] + b)
         ax.set_ylim(obj.centroid[1] - b, obj.centroid[1] + b)
-    fig.suptitle(f"{obj.name}: fingers at s0 (green) and escape paths of their centre "
-                 "(end positions hollow)", fontsize=10)
-    fig.tight_layout()
+    fig.suptitle(wrapped(f"{obj.name}: fingers at s0 (green) and escape paths of their centre "
+                         "(end positions hollow)", 4.2 * panels, 10), fontsize=10)
     return save_png(fig, path, section["figures"]["dpi"])
 
 

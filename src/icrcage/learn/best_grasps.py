@@ -113,7 +113,7 @@ def draw_best_grasps(object_json: dict, predictions: Mapping[str, pd.DataFrame],
     from matplotlib.collections import LineCollection
     from matplotlib.colors import BoundaryNorm, ListedColormap
 
-    from icrcage.plotting import draw_polygon, pyplot
+    from icrcage.plotting import draw_polygon, pyplot, wrapped
 
     name, kind, vertices, points = _object_geometry(object_json)
     if not predictions:
@@ -162,8 +162,10 @@ def draw_best_grasps(object_json: dict, predictions: Mapping[str, pd.DataFrame],
     bar.set_label("rank (1 = best)", fontsize=8)
     bar.ax.invert_yaxis()  # rank 1 at the top
     label = f"{name} ({kind})" if kind else name
-    fig.suptitle(f"{label}: the {k} best grasps by the network of each dataset "
-                 "(thesis Figures 19–40)", fontsize=9)
+    # wrapped to the figure's width: one panel is narrower than the title's one line
+    title = (f"{label}: the {k} best grasps by the network of each dataset "
+             "(thesis Figures 19–40)")
+    fig.suptitle(wrapped(title, PANEL_SIZE[0] * cols, 9), fontsize=9)
     return fig
 
 

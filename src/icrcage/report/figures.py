@@ -274,6 +274,9 @@ def _render(tris: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, out_path: Path
             cb = fig.colorbar(sm, cax=cax, orientation="horizontal")
             cb.set_label(cb_label, fontsize=font)
             cb.ax.tick_params(labelsize=0.9 * font)
+            if vmax - vmin <= 1e-9 * max(1.0, abs(vmin)):
+                # one distinct value: one tick, not an offset label over the bar's title
+                cb.set_ticks([vmin], labels=[f"{vmin:.4g}"])
         path = save_png(fig, out_path, dpi)
         log.info("wrote %s", path)
         return path
