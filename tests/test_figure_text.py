@@ -231,3 +231,18 @@ def test_loss_figure(tmp_path, checked):
                for name in ("N_t3", "N_t5", "N_t5d", "N_m3", "N_m5", "N_m5d")}
     loss_figure(results, tmp_path / "loss.png")
     _assert_readable(checked, 1)
+
+
+def test_physics_correlation_figures(tmp_path, checked):
+    from icrcage.grasp2d.features import FEATURES
+    from icrcage.physics.correlations import KINDS, binned_figure, correlation_figure
+
+    rng = np.random.default_rng(4)
+    frame = pd.DataFrame([{"feature": f, "objects": kind, "rho": rng.uniform(-1, 1),
+                           "grasps": 300} for kind in KINDS for f in FEATURES])
+    frame.loc[frame.index[:2], "rho"] = np.nan  # the "n/a" marks
+    correlation_figure(frame, tmp_path / "rho.png", 100)
+    table = pd.DataFrame({"f_pc": rng.random(400), "f_is": rng.random(400),
+                          "label_D_P": rng.random(400)})
+    binned_figure(table, 8, tmp_path / "binned.png", 100)
+    _assert_readable(checked, 2)
