@@ -776,27 +776,32 @@ def _dilate_row(src, src_mask, adj_ptr, adj_idx, dst, dst_mask, sizes, i, cand):
 @njit(cache=True)
 def word_best(size, order):
     """Per word of 64 elements: the largest ball size and the lowest original index among the
-    elements that have it, the bound :func:`_scan_row` skips words with.
+    elements that have it (the best partner the word can hold: :func:`_scan_row` skips a word
+    that cannot beat the row's best, and takes this one directly when its bit is set).
 
     Returns
     -------
     top_size, top_order : (ceil(n / 64),) int64
+    top_bit : (ceil(n / 64),) uint64
+      The bit of that element in its word.
     """
     n = size.shape[0]
     w = (n + 63) >> 6
     top_size = np.full(w, -1, np.int64)
     top_order = np.full(w, np.iinfo(np.int64).max, np.int64)
+    top_bit = np.zeros(w, np.uint64)
     for b in range(n):
         k = b >> 6
         if size[b] > top_size[k] or (size[b] == top_size[k] and order[b] < top_order[k]):
             top_size[k] = size[b]
             top_order[k] = order[b]
-    return top_size, top_order
+            top_bit[k] = U1 << np.uint64(b & 63)
+    return top_size, top_order, top_bit
 
 
 @njit(inline="always", cache=True)
-def _scan_row(pairs, mask, size, order, top_size, top_order, element_key, row_count, row_key,
-              row_i, row_j, a):
+def _scan_row(pairs, mask, size, order, top_size, top_order, top_bit, element_key, row_count,
+              row_key, row_i, row_j, a):
     """Row ``a``'s number of partners and best partner by (3Q desc, original i asc, original j asc).
 
     ``order`` maps the engine's element order back to the caller's indices, so that ties are broken
@@ -823,6 +828,10 @@ def _scan_row(pairs, mask, size, order, top_size, top_order, element_key, row_co
             count += _popcount(word)
             if top_size[k] < best_n or (top_size[k] == best_n and top_order[k] > best_o):
                 continue
+            if word & top_bit[k]:  # the word's best element is a partner: it is the best here
+                best_n = top_size[k]
+                best_o = top_order[k]
+                continue
             base = k << 6
             while word != ZERO:
                 b = base + _ctz(word)
@@ -847,8 +856,8 @@ def _scan_row(pairs, mask, size, order, top_size, top_order, element_key, row_co
 
 
 @njit(parallel=True, cache=True)
-def level_rows(pairs, mask, size, order, top_size, top_order, element_key, row_count, row_key,
-               row_i, row_j, balls, b_mask, adj_ptr, adj_idx, balls_next, b_mask_next,
+def level_rows(pairs, mask, size, order, top_size, top_order, top_bit, element_key, row_count,
+               row_key, row_i, row_j, balls, b_mask, adj_ptr, adj_idx, balls_next, b_mask_next,
                size_next, eroded, e_mask, nthreads):
     """One pass over the rows for a level: the level's ICRs (:func:`_scan_row` of P_h), the balls
     B_{h+1} (:func:`_dilate_row` of ``balls`` into ``balls_next``, sizes ``size_next``) and the
@@ -861,8 +870,8 @@ def level_rows(pairs, mask, size, order, top_size, top_order, element_key, row_c
         for i in range(t, n, nthreads):
             _dilate_row(balls, b_mask, adj_ptr, adj_idx, balls_next, b_mask_next, size_next, i,
                         cand)
-            _scan_row(pairs, mask, size, order, top_size, top_order, element_key, row_count,
-                      row_key, row_i, row_j, i)
+            _scan_row(pairs, mask, size, order, top_size, top_order, top_bit, element_key,
+                      row_count, row_key, row_i, row_j, i)
             _erode_row(pairs, mask, adj_ptr, adj_idx, eroded, e_mask, i, cand)
 
 

@@ -279,7 +279,7 @@ def _run_reference(el: Elements, theta_deg, cos2, threads, limit, found=None, ma
         count, key, i, j = k.reference_find(a_ptr, a_word, a_bits, a_size, s, element_key, paired)
         if count == 0:
             break
-        log_level(h, count, key)
+        log_level(h, count, key, time.perf_counter() - t0)
         levels.append(level_record(h, count, key, i, j, a_size[i], a_size[j]))
         if found is not None:
             found.append(k.reference_collect(a_ptr, a_word, a_bits, s, count))
@@ -490,11 +490,11 @@ def _run_cpu(el: Elements, theta_deg, cos2, threads, limit, found=None, max2=mat
     levels, saturated, h = [], False, 0
     while h < limit:
         active = mask.any(axis=1)
-        top_size, top_order = k.word_best(size_h, order)
+        top_size, top_order, top_bit = k.word_best(size_h, order)
         # one pass: this level's ICRs (scan), the next balls (dilation), E P_h into scratch
-        k.level_rows(pairs, mask, size_h, order, top_size, top_order, element_key, row_count,
-                     row_key, row_i, row_j, balls, b_mask, adj_ptr, adj_idx, balls_next,
-                     b_mask_next, size_next, scratch, s_mask, threads)
+        k.level_rows(pairs, mask, size_h, order, top_size, top_order, top_bit, element_key,
+                     row_count, row_key, row_i, row_j, balls, b_mask, adj_ptr, adj_idx,
+                     balls_next, b_mask_next, size_next, scratch, s_mask, threads)
         count = int(row_count.sum()) // 2
         if count == 0:
             break
@@ -502,7 +502,7 @@ def _run_cpu(el: Elements, theta_deg, cos2, threads, limit, found=None, max2=mat
         cand = np.flatnonzero(row_key == key)
         pick = cand[np.lexsort((row_j[cand], row_i[cand]))[0]]
         i, j = int(row_i[pick]), int(row_j[pick])
-        log_level(h, count, key)
+        log_level(h, count, key, time.perf_counter() - t0)
         levels.append(level_record(h, count, key, i, j, size_h[inv[i]], size_h[inv[j]]))
         if found is not None:
             found.append(k.collect_pairs(pairs, mask, order, count))
