@@ -263,3 +263,14 @@ def test_feature_sweep_rerun_and_one_more_value(feature_sweep):
     # only the new point's jobs (its upstream is shared), the summary and `all`
     assert {r for r in counts if not r.startswith(f"{new}_")} == {"sweep_summary", "all"}, counts
     assert not {f"{new}_{r}" for r in ("mesh", "icr", "cage", "physics")} & set(counts)
+
+
+@pytest.mark.workflow
+def test_feature_sweep_report_lists_the_summary(feature_sweep):
+    _, work, p, _ = feature_sweep
+    res = snakemake("--report", "results/report.html", "--config", f"overrides={MINIMAL_LEARNING}",
+                    f"sweep={FEATURE_SWEEP}", cwd=work)
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-3000:]
+    page = (work / "results" / "report.html").read_text(errors="replace")
+    for name in ("summary.csv", "table6.N_t5d.loss.png", "table6.csv"):
+        assert name in page, name
