@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from icrcage.progress import Progress
+
 from . import score as scoring
 from .model import CageObject, Formation, grasp_fingers, turning
 from .physics import PhysicsSettings, convex_pieces, simulate
@@ -144,6 +146,8 @@ def compute_object(section: dict, name: str, contacts: dict | None = None,
     fingers = np.zeros((n, 4))
     paths = {}
     t_plan = time.perf_counter()
+    # every progress_every grasps: done/total, rate and ETA
+    shown = Progress(log, f"cage: {name}", n, "grasps", every_s=0)
     for g in range(n):
         fing = grasp_fingers(c.points, c.normals, int(i[g]), int(j[g]), clearance, radius)
         fingers[g] = fing.ravel()
@@ -156,9 +160,7 @@ def compute_object(section: dict, name: str, contacts: dict | None = None,
         if keep_paths:
             paths[(int(i[g]), int(j[g]))] = r["paths"]
         if progress and (g + 1) % s["progress_every"] == 0:
-            el = time.perf_counter() - t_plan
-            log.info("cage: %s: %d/%d grasps in %.1f s (%.1f grasps/s)", name, g + 1, n, el,
-                     (g + 1) / el)
+            shown.update(g + 1)
     elapsed = time.perf_counter() - t_plan
     comps = scoring.components(found, lengths, turns, steps, s["physics"]["max_steps"],
                                obj.radius)

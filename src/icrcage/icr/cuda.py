@@ -515,7 +515,7 @@ def run_on(dev: Device, el, cos2: float, limit, found: list | None = None, max2:
             key = int(stats[ST_KEY])
             ij = int(stats[ST_IJ])
             i, j = ij >> 32, ij & 0xFFFFFFFF
-            log_level(h, count, key)
+            log_level(h, count, key, time.perf_counter() - t0)
             levels.append(level_record(h, count, key, i, j, int(stats[ST_N1]), int(stats[ST_N2])))
             if found is not None:
                 found.append(_collect(dev, pairs, n, w, rows, count))

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import logging
 
+from ..progress import duration
+
 log = logging.getLogger("icrcage.icr")
 
 
@@ -19,6 +21,11 @@ def level_record(h, count, key, i, j, n1, n2) -> dict:
             "best": {"i": int(i), "j": int(j), "n1": int(n1), "n2": int(n2), "q": key / 3.0}}
 
 
-def log_level(h, count, key) -> None:
-    """One INFO line per level on the ``icrcage.icr`` logger."""
-    log.info("level h=%d: %d ICR pairs, best Q %.2f", h, count, key / 3.0)
+def log_level(h, count, key, elapsed_s: float | None = None) -> None:
+    """One INFO line per level on the ``icrcage.icr`` logger, with the run's seconds so far.
+
+    The number of levels is not known in advance (a level without ICR ends the run), so the
+    line gives the time spent, not an ETA.
+    """
+    took = "" if elapsed_s is None else f" ({duration(elapsed_s)} since the start)"
+    log.info("level h=%d: %d ICR pairs, best Q %.2f%s", h, count, key / 3.0, took)

@@ -249,8 +249,12 @@ def run_cv(section: dict, features: dict, table_path, dataset: str, structure_na
                 run.log_artifact(out / f)
             return result
         log.info("learn: %s: %d rows, features %s", name, len(rows), ", ".join(cols))
+        from icrcage.progress import Progress
+
+        folds_done = Progress(log, f"learn: {name}", s["folds"], "folds", every_s=0)
 
         def on_fold(k, model, metrics):
+            folds_done.update(k + 1)  # one line per fold (each trains a network): rate and ETA
             fold_params = {**params, "fold": k, "random_state": s["seed"] + k}
             with child_run(run, f"{name} fold {k}", params=fold_params,
                            tags={**tags, "icrcage.stage": "learn.fold"}) as fold_run:
