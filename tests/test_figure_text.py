@@ -184,8 +184,9 @@ def test_feature_stage_figures(tmp_path, checked, monkeypatch):
     monkeypatch.chdir(tmp_path)
     labels = tmp_path / "D_a.csv"
     labels.write_text("object,i,j,label\nsquare,12,62,1\ncircle,50,0,0.75\n")
+    # skimage's horse: one silhouette, so Figure 15 and the smoothing figure show an object
     assert main(["features", "features.known=[square,circle,hConcaveSmall]",
-                 "features.silhouettes.skimage=[]", "features.silhouettes.folders=[]",
+                 "features.silhouettes.skimage=[horse]", "features.silhouettes.folders=[]",
                  f"features.labels.files=[{labels}]", "-q"]) == 0
     _assert_readable(checked, 5)
 

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from icrcage.plotting import POLYGON_EDGE, draw_polygon, pyplot, save_png
+from icrcage.plotting import POLYGON_EDGE, draw_polygon, pyplot, save_png, wrapped
 
 from .labels import SYNTHETIC
 
@@ -67,7 +67,7 @@ def objects_figure(objects: list, title: str, path: Path, dpi: int = 100) -> Pat
         draw_polygon(ax, obj.vertices)
         ax.axis("on")
         ax.set_title(obj.name, fontsize=8)
-    fig.suptitle(title, fontsize=9)
+    fig.suptitle(wrapped(title, 2.2 * cols, 9), fontsize=9)  # one object: a narrow figure
     fig.tight_layout()
     return save_png(fig, path, dpi)
 
