@@ -70,6 +70,16 @@ def test_standalone_stage_run_is_top_level(store, shared_dir):
     assert art.is_relative_to(shared_dir / "results" / "mlruns")
 
 
+
+def test_metric_names_mlflow_refuses_are_mended(store):
+    """A dataset combination's name (D_a+D_b of two label files) in a metric name: '+' -> '_'."""
+    with tracking.stage_run("learn", {}, store) as run:
+        run.log_metrics({"table7.D_test_alice+D_test_bob.correlation": 0.5, "ok:a/b c-d.e": 1.0})
+        run.log_history("loss of D_x+D_y", [0.3, 0.2])
+    c, (r,) = _runs(store)
+    assert r.data.metrics == {"table7.D_test_alice_D_test_bob.correlation": 0.5, "ok:a/b c-d.e": 1.0,
+                              "loss of D_x_D_y": 0.2}
+
 def test_failed_stage_run_is_marked_failed(store):
     with pytest.raises(RuntimeError):
         with tracking.stage_run("icr", {"theta": 20}, store):

@@ -38,6 +38,7 @@ import logging
 import math
 import os
 import random
+import re
 import socket
 import time
 from collections.abc import Callable, Iterable, Iterator, Mapping
@@ -285,7 +286,7 @@ class StageRun:
         now = int(time.time() * 1000)
         items = []
         for k, v in _flatten_numbers(metrics).items():
-            items.append(Metric(k, v, now, step or 0))
+            items.append(Metric(metric_name(k), v, now, step or 0))
         for i in range(0, len(items), 500):
             _retry(self._client.log_batch, self.run_id, metrics=items[i : i + 500])
 
@@ -297,7 +298,8 @@ class StageRun:
         from mlflow.entities import Metric
 
         now = int(time.time() * 1000)
-        items = [Metric(key, float(v), now, start_step + k) for k, v in enumerate(values)
+        name = metric_name(key)
+        items = [Metric(name, float(v), now, start_step + k) for k, v in enumerate(values)
                  if math.isfinite(float(v))]
         for i in range(0, len(items), 500):
             _retry(self._client.log_batch, self.run_id, metrics=items[i : i + 500])
@@ -387,6 +389,17 @@ def mark_dead_runs(mlflow_client, experiment_ids: Iterable[str]) -> list[str]:
     if killed:
         _log.warning("tracking: %d run(s) of killed invocations marked KILLED", len(killed))
     return killed
+
+
+#: characters MLflow refuses in a metric's name (it allows letters, digits, ``_ - . : /`` and spaces)
+_METRIC_NAME_BAD = re.compile(r"[^\w\-. :/]")
+
+
+def metric_name(key: str) -> str:
+    """``key`` with every character MLflow refuses in a metric name replaced by ``_``: a dataset
+    name such as ``D_test_alice+D_test_bob`` (a combination of two label files) is a valid
+    dataset name but not a valid metric name."""
+    return _METRIC_NAME_BAD.sub("_", key)
 
 
 def _flatten_numbers(metrics: Mapping[str, Any], prefix: str = "") -> dict[str, float]:
