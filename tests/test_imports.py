@@ -4,8 +4,9 @@ Every module is parsed with :mod:`ast` (nothing is imported); each ``import icrc
 ``from ... import ...`` of an icrcage module becomes an edge. An import at module level (including
 inside ``if``/``try`` at the top) runs when the module is loaded; one inside a function or method
 runs only when it is called. The test forbids cycles among module-level imports and among all
-imports together; the second graph's only allowed cycles are those listed in ``KNOWN_LAZY_CYCLES``
-(each must still exist, so the list cannot go stale).
+imports together, where only the function-level imports listed in ``KNOWN_LAZY_EDGES`` may close
+a cycle (each must still exist and still close one, so the list cannot go stale). A cycle found
+is reported with its path (``a -> b -> a``). Run this file as a script for the report.
 
 ``from pkg import name`` is an edge to ``pkg.name`` when that is a module, else to ``pkg`` (its
 ``__init__``). Edges to the parent packages that Python loads on the way are not counted: an
