@@ -477,7 +477,7 @@ def test_quick_mlflow_runs(quick_run):
         stages[r.data.tags.get("icrcage.stage")] = stages.get(r.data.tags.get("icrcage.stage"), 0) + 1
         assert c.list_artifacts(r.info.run_id), f"{r.info.run_name}: no artifacts"
     assert stages == {"mesh": 3, "icr": 18, "tables": 1, "figures": 3, "features": 1,
-                      "cage": 4, "learn": sum(LEARN_QUICK.values()) - sum(SURVEY_JOBS.values()),
+                      "cage": 5, "learn": sum(LEARN_QUICK.values()) - sum(SURVEY_JOBS.values()),
                       "survey": sum(SURVEY_JOBS.values()),
                       **({"physics": 7 + 1} if _PHYSICS_ON else {})}, stages  # + correlations
     # learning: one run per CV fold (3) of each cv/ablation job, nested under that job's run
@@ -525,12 +525,21 @@ def test_quick_rerun_triggers(quick_run):
     # one more theta: only the new ICR folders, then the tables
     assert dry_run("experiment=quick icr.thetas=[10,20,15]", cwd=work) == {
         "icr": 9, "tables": 1, "all": 1}
-    # the 2D feature stage only
+    # the 2D feature stage, and the physics labels (mu = tan theta)
+    reads_table = {"physics_correlations": 1} if _PHYSICS_ON else {}
+    physics = {"physics": 7, **reads_table} if _PHYSICS_ON else {}
     assert dry_run("experiment=quick features.theta_deg=15", cwd=work) == {
-        "features": 1, **LEARN_QUICK, "all": 1}
+        "features": 1, **physics, **LEARN_QUICK, "all": 1}
     # partial cages: a cage setting reruns every cage job and what reads f_pc
     assert dry_run("experiment=quick cage.physics.trials=4", cwd=work) == {
-        "cage": 4, "features": 1, **LEARN_QUICK, "all": 1}
+        "cage": 5, "features": 1, **reads_table, **LEARN_QUICK, "all": 1}
+    if _PHYSICS_ON:
+        # physics labels: a model setting reruns every physics job and what reads D_P; the
+        # correlations' bins only that step
+        assert dry_run("experiment=quick physics.trials=2", cwd=work) == {
+            "features": 1, **physics, **LEARN_QUICK, "all": 1}
+        assert dry_run("experiment=quick physics.correlations.bins=5", cwd=work) == {
+            **reads_table, "all": 1}
     # learning: training settings rerun every network; a drawing setting only the best grasps
     assert dry_run("experiment=quick learn.train.iterations=30", cwd=work) == {**LEARN_QUICK, "all": 1}
     assert dry_run("experiment=quick learn.best_grasps.k=10", cwd=work) == {
@@ -542,5 +551,6 @@ def test_quick_rerun_triggers(quick_run):
     # of newer inputs; last, as it leaves the copy out of date)
     square = work / "config" / "objects2d" / "square.yaml"
     square.write_text(square.read_text() + "# edited\n")
-    assert dry_run("experiment=quick", cwd=work) == {"cage": 1, "features": 1, **LEARN_QUICK,
-                                                     "all": 1}
+    assert dry_run("experiment=quick", cwd=work) == {
+        "cage": 1, **({"physics": 1} if _PHYSICS_ON else {}), "features": 1, **reads_table,
+        **LEARN_QUICK, "all": 1}
