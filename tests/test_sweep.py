@@ -167,10 +167,11 @@ def test_learning_sweep_runs_upstream_once():
 # ---- one run ------------------------------------------------------------------------------
 
 #: learning reduced to its minimum (one structure, two folds, a few iterations, no ablation),
-#: no physics labels (their stage hashes the features section: it would rerun per point)
+#: no physics labels (their stage hashes the features section: it would rerun per point), no
+#: survey
 MINIMAL_LEARNING = ("experiment=quick learn.structures=[N_t5d] learn.best=N_t5d learn.folds=2 "
                     "learn.train.generations=1 learn.train.population=4 learn.train.iterations=3 "
-                    "learn.ablation.enabled=false physics.enabled=false")
+                    "learn.ablation.enabled=false physics.enabled=false survey.enabled=false")
 FEATURE_SWEEP = "features.directions=8,16"
 
 
