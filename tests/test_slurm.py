@@ -43,10 +43,10 @@ PARTITION = "local"
 QUICK = "overrides=experiment=quick"
 #: the quick DAG: jobs submitted to Slurm per rule (tables: localrules; all: no command)
 #: jobs of the quick experiment submitted to Slurm, by rule ...
-REMOTE_JOBS = {"mesh": 3, "icr": 18, "figures": 3, "features": 1, "cage": 4, "physics": 7,
+REMOTE_JOBS = {"mesh": 3, "icr": 18, "figures": 3, "features": 1, "cage": 5, "physics": 7,
                "learn_cv": 3, "learn_ablation": 2, "learn_predict": 2, "learn_figures": 1}
 #: ... and their MLflow stage runs, by stage (every learn_* job is a "learn" run)
-REMOTE_RUNS = {"mesh": 3, "icr": 18, "figures": 3, "features": 1, "cage": 4, "physics": 7,
+REMOTE_RUNS = {"mesh": 3, "icr": 18, "figures": 3, "features": 1, "cage": 5, "physics": 7,
                "learn": 8}
 LOCAL_RULES = {"tables", "learn_tables", "physics_correlations"}
 SLURM_COMMANDS = ("sbatch", "squeue", "sinfo", "scancel", "scontrol", "sacct", "srun", "salloc",
