@@ -94,10 +94,17 @@ def job_overrides(section: dict, features: dict | None, name: str) -> list[str]:
     f = merged(features)
     out = icfg.to_overrides("cage", {k: v for k, v in section.items() if k != "objects"})
     out += icfg.to_overrides("features.contacts", f["contacts"])
-    if is_silhouette(name, f):
-        out += icfg.to_overrides("features", {"known": []})
-        out += icfg.to_overrides("features.silhouettes", f["silhouettes"])
-    else:
-        out += icfg.to_overrides("features", {"known": [name]})
-        out += icfg.to_overrides("features.silhouettes", {"skimage": [], "folders": []})
-    return out
+    return out + source_overrides(name, f)
+
+
+def source_overrides(name: str, features: dict) -> list[str]:
+    """Where one object's job finds its polygon, as Hydra overrides of the (merged) features
+    section: a known object alone (``features.known=[name]``, no silhouettes), or a silhouette
+    with the ``features.silhouettes`` section that builds its polygon (no known objects)."""
+    from icrcage import config as icfg
+
+    if is_silhouette(name, features):
+        return (icfg.to_overrides("features", {"known": []})
+                + icfg.to_overrides("features.silhouettes", features["silhouettes"]))
+    return (icfg.to_overrides("features", {"known": [name]})
+            + icfg.to_overrides("features.silhouettes", {"skimage": [], "folders": []}))

@@ -194,7 +194,7 @@ def job_overrides(section: dict, features: dict | None, name: str) -> list[str]:
     contacts, the friction angle and where the object comes from (the known object alone, or
     the silhouettes' section), so that Snakemake reruns exactly the jobs a change concerns."""
     from icrcage import config as icfg
-    from icrcage.cage.sources import is_silhouette
+    from icrcage.cage.sources import source_overrides
     from icrcage.grasp2d.stage import merged as features_merged
 
     f = features_merged(features)
@@ -203,10 +203,4 @@ def job_overrides(section: dict, features: dict | None, name: str) -> list[str]:
                                         if k not in unused})
     out += icfg.to_overrides("features.contacts", f["contacts"])
     out += icfg.to_overrides("features", {"theta_deg": f["theta_deg"]})
-    if is_silhouette(name, f):
-        out += icfg.to_overrides("features", {"known": []})
-        out += icfg.to_overrides("features.silhouettes", f["silhouettes"])
-    else:
-        out += icfg.to_overrides("features", {"known": [name]})
-        out += icfg.to_overrides("features.silhouettes", {"skimage": [], "folders": []})
-    return out
+    return out + source_overrides(name, f)
