@@ -48,7 +48,7 @@ REMOTE_JOBS = {"mesh": 3, "icr": 18, "figures": 3, "features": 1, "cage": 5, "ph
 #: ... and their MLflow stage runs, by stage (every learn_* job is a "learn" run)
 REMOTE_RUNS = {"mesh": 3, "icr": 18, "figures": 3, "features": 1, "cage": 5, "physics": 7,
                "learn": 8}
-LOCAL_RULES = {"tables", "learn_tables", "physics_correlations"}
+LOCAL_RULES = {"tables", "learn_tables", "physics_correlations", "survey_plan", "survey_tables"}
 SLURM_COMMANDS = ("sbatch", "squeue", "sinfo", "scancel", "scontrol", "sacct", "srun", "salloc",
                   "sacctmgr", "sshare", "sstat", "sprio", "sview", "strigger", "sattach", "sbcast",
                   "sreport", "sdiag", "scrontab", "sh5util")
@@ -131,7 +131,8 @@ def test_profile_resources_dry_run(tmp_path):
     assert runtimes == {"mesh": {"20"}, "icr": {"120"}, "figures": {"10"}, "features": {"30"},
                         "tables": {"60"}, "cage": {"30"}, "physics": {"30"}, "learn_cv": {"60"},
                         "learn_ablation": {"60"}, "learn_predict": {"30"}, "learn_tables": {"60"},
-                        "learn_figures": {"15"}}
+                        "learn_figures": {"15"}, "physics_correlations": {"60"},
+                        "survey_plan": {"60"}, "survey_tables": {"60"}}
     for r in resources["icr"]:
         assert "mem_mb=<TBD>" in r and "gpu=0" in r, r
     # a cuda variant asks for one GPU, of the model named by $ICRCAGE_GPU_MODEL
@@ -294,10 +295,12 @@ def test_slurm_tables_equal_local(slurm_run, request):
     # the local run only once Slurm is there (a session fixture named here would run first)
     local_work, local_res = request.getfixturevalue("quick_run")
     # every table (Tables 1-2, 6, 7, 11, the comparisons, the dataset sizes, ...), timings aside
-    tables = sorted(p.relative_to(local_work) for p in (local_work / "results").rglob("*.csv")
-                    if "benchmarks" not in p.parts)
-    assert sorted(p.relative_to(slurm_work) for p in (slurm_work / "results").rglob("*.csv")
-                  if "benchmarks" not in p.parts) == tables
+    # (MLflow's artifact copies sit under run ids, which differ between the runs)
+    def csv_tables(work):
+        return sorted(p.relative_to(work) for p in (work / "results").rglob("*.csv")
+                      if not {"benchmarks", "mlruns"} & set(p.parts))
+    tables = csv_tables(local_work)
+    assert csv_tables(slurm_work) == tables
     assert {"table1.csv", "table2.csv", "table6.csv", "table7.csv", "table11.csv",
             "datasets.csv"} <= {p.name for p in tables}
     for name in tables:
@@ -370,7 +373,13 @@ def test_every_job_went_through_slurm(slurm_run):
         assert r.info.status == "FINISHED", r.info.run_name
         stage = r.data.tags["icrcage.stage"]
         job = r.data.tags.get(tracking.TAG_SLURM_JOB)
-        rule = "learn_tables" if r.data.tags.get("icrcage.learn.step") == "tables" else stage
+        rule = stage
+        if r.data.tags.get("icrcage.learn.step") == "tables":
+            rule = "learn_tables"
+        elif r.info.run_name == "physics correlations":
+            rule = "physics_correlations"
+        elif stage == "survey":
+            rule = f"survey_{r.data.tags['icrcage.survey.step']}"
         if rule in LOCAL_RULES:
             assert job is None, (stage, job)
         else:

@@ -5,6 +5,12 @@
 # `make survey`) is run by hand, not by the DAG. See docs/survey.md.
 
 
+# Both read a few small files and write small tables: on a cluster they run on the submit host.
+localrules:
+    survey_plan,
+    survey_tables,
+
+
 rule survey_plan:
     input:
         table=FEATURE_FILES["table"][0],
