@@ -7,6 +7,7 @@
 #   environment.lock differs from the stamp .venv/.environment.lock.sha256 written at the
 #   end of the last successful build. Otherwise it does nothing but print one line.
 # - Build: python3.11 -m venv --clear .venv
+#          .venv/bin/python -m pip install pip==26.3.1
 #          .venv/bin/python -m pip install --require-hashes -r environment.lock
 #          .venv/bin/python -m pip install --no-deps --no-build-isolation -e .
 #   then an import check of the heavy packages, then the stamp.
@@ -31,6 +32,7 @@ die() { printf 'error: %s\n' "$*" >&2; exit 1; }
 # pip on these machines warns about every missing folder of a configured local index
 # ("WARNING: Location 'file:///opt/pypi-more/...' is ignored"): harmless, filtered out.
 pip_quiet_noise() { sed -u -e "/^WARNING: Location 'file:.*' is ignored: it is neither a file nor a directory\.\$/d"; }
+PIP_VERSION=26.3.1   # the pip that installs the lock (see the build step)
 vpip() { "$venv/bin/python" -m pip --disable-pip-version-check --no-input "$@" 2>&1 | pip_quiet_noise; }
 
 sha() { sha256sum "$1" | cut -d' ' -f1; }
@@ -116,6 +118,10 @@ done
 log "[1/4] creating .venv with $py ($("$py" -c 'import platform; print(platform.python_version())'))"
 rm -f "$stamp" "$pstamp"
 "$py" -m venv --clear "$venv" || die "could not create $venv"
+# The pip that ensurepip ships with Python 3.11 (23.2) resolves an extra of a pinned package
+# (selenium's urllib3[socks]) to the newest release on the index in --require-hashes mode, and
+# then stops for want of its hash; a current pip keeps the lock's pin.
+vpip install -q "pip==$PIP_VERSION" || die "could not install pip $PIP_VERSION into $venv"
 
 log "[2/4] installing $(grep -cE '^[A-Za-z0-9]' "$lock") pinned packages from environment.lock (pip --require-hashes; a few minutes)"
 bash "$root/scripts/check-lock.sh" "$lock" || die "environment.lock fails its checks (see above); regenerate it with scripts/lock.sh"

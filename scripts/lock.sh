@@ -55,7 +55,6 @@ log "resolving pyproject.toml (+ extra 'test') for CPython 3.11, x86_64-manylinu
 "$uv" pip compile pyproject.toml \
   --extra test \
   --generate-hashes \
-  --no-strip-extras \
   --python-version 3.11 \
   --python-platform x86_64-manylinux_2_35 \
   --find-links "$wheel_dir" \

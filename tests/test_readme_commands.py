@@ -181,9 +181,10 @@ def test_readme_setup_lines_are_what_the_bootstrap_runs():
     header = " ".join(line.lstrip("# ").strip() for line in bootstrap.splitlines()
                       if line.startswith("#"))
     lines = [c for _, _, c in COMMANDS if kind_of(c) == "setup"]
-    assert len(lines) == 3
+    assert len(lines) == 4
     for command in lines:
         assert command in header, command
+    assert 'PIP_VERSION=26.3.1' in bootstrap and 'install -q "pip==$PIP_VERSION"' in bootstrap
     assert '-m venv --clear "$venv"' in bootstrap
     assert "--require-hashes -r \"$lock\"" in bootstrap
     assert "--no-deps --no-build-isolation -e \"$root\"" in bootstrap
