@@ -163,7 +163,10 @@ def _main(args, capsys):
     return code, out, err
 
 
-def test_cli_invite_export_and_bad_databases(tmp_path, capsys):
+def test_cli_invite_export_and_bad_databases(tmp_path, capsys, monkeypatch):
+    from icrcage.survey import store
+
+    monkeypatch.chdir(tmp_path)  # a URL taken for a path would make folders here ("file:/...")
     db = tmp_path / "survey.db"
     export = ["survey", "export", "--db", str(db), "--out", str(tmp_path / "o")]
     code, out, err = _main(export, capsys)
@@ -181,9 +184,11 @@ def test_cli_invite_export_and_bad_databases(tmp_path, capsys):
     code, out, err = _main(["survey", "invite", "x", "--db", str(blocker / "survey.db")], capsys)
     assert code == 2 and len(err.strip().splitlines()) == 1 and "is not a folder" in err
     readonly = f"sqlite:///file:{db}?mode=ro&uri=true"
+    assert store.sqlite_file(readonly) == db and store.sqlite_file(f"sqlite:///{db}") == db
     code, out, err = _main(["survey", "invite", "x", "--db", readonly], capsys)
     assert code == 2 and len(err.strip().splitlines()) == 1
     assert "cannot write the survey database" in err and "readonly" in err
+    assert not (tmp_path / "file:").exists()
     code, out, err = _main(["survey", "invite", "--db", str(db)], capsys)
     assert code == 2 and "exactly one rater NAME" in err
 

@@ -72,6 +72,18 @@ def rater_order(name: str, n: int) -> np.ndarray:
     return np.random.default_rng(seed).permutation(n).astype(np.int64)
 
 
+def sqlite_file(url: str) -> Path | None:
+    """The file of an SQLite URL (``sqlite:///x.db``, or ``sqlite:///file:x.db?mode=ro&uri=true``
+    in SQLite's own URI form); None for an in-memory database."""
+    from sqlalchemy.engine import make_url
+
+    u = make_url(url)
+    database = u.database or ""
+    if str(u.query.get("uri", "")).lower() in ("true", "1"):
+        database = database.removeprefix("file:").split("?", 1)[0]
+    return Path(database) if database and database != ":memory:" else None
+
+
 class Store:
     """The database of one survey: ``Store(db)`` with a path or an SQLAlchemy URL."""
 
@@ -84,11 +96,12 @@ class Store:
         self.url = db_url(db)
         self.label = str(db)
         sqlite = self.url.startswith("sqlite")
-        if sqlite and not create and not Path(self.url.split(":///", 1)[1]).is_file():
+        path = sqlite_file(self.url) if sqlite else None
+        if path is not None and not create and not path.is_file():
             raise UserError(f"{self.label}: no survey database (`icrcage survey serve` or "
                             "`invite` makes one)")
-        if sqlite:
-            folder = Path(self.url.split(":///", 1)[1]).parent
+        if path is not None:
+            folder = path.parent
             if folder.exists() and not folder.is_dir():
                 raise UserError(f"{self.label}: cannot create the database there ({folder} is not "
                                 "a folder)")
