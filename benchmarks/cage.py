@@ -40,8 +40,9 @@ TARGET_RATE = 300.0  # grasps/s on 2 cores (issue 15)
 
 def _section(overrides: list[str]) -> tuple[dict, dict]:
     from icrcage import config
+    from icrcage.schemas import compose as compose_tree
 
-    cfg = config.compose(["tracking.enabled=false", *overrides])
+    cfg = compose_tree(["tracking.enabled=false", *overrides])
     return cfg["cage"], cfg["features"]
 
 

@@ -36,8 +36,9 @@ TARGET_S = 20 * 60.0
 
 def _section(overrides: list[str]) -> tuple[dict, dict]:
     from icrcage import config
+    from icrcage.schemas import compose as compose_tree
 
-    cfg = config.compose(["tracking.enabled=false", *overrides])
+    cfg = compose_tree(["tracking.enabled=false", *overrides])
     return cfg["physics"], cfg["features"]
 
 

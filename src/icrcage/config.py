@@ -92,12 +92,24 @@ def split_overrides(text: str | None) -> list[str]:
     raise UserError(f"overrides {text!r}: {error}") from None
 
 
-def compose(overrides: Iterable[str] = (), config_dir: str | os.PathLike | None = None) -> dict:
+def compose(overrides: Iterable[str] = (), config_dir: str | os.PathLike | None = None,
+            schemas: Mapping[str, Any] | None = None) -> dict:
     """Compose the tree with Hydra, apply ``overrides``, validate, return plain builtin types.
 
-    Raises :class:`UserError` (one line) for an unknown experiment or option, an unknown key, a bad
-    override, and impossible values (see :func:`validate`).
+    ``schemas`` maps a section name to its schema (a :class:`icrcage.schema.Section` subclass);
+    :func:`icrcage.schemas.compose` passes every stage's. Raises :class:`UserError` (one line) for
+    an unknown experiment or option, an unknown key, a bad override, and impossible values (see
+    :func:`validate`).
     """
+    data = compose_unchecked(overrides, config_dir)
+    # validated every time: the checks may be newer than the cached tree
+    validate(data, schemas)
+    return data
+
+
+def compose_unchecked(overrides: Iterable[str] = (),
+                      config_dir: str | os.PathLike | None = None) -> dict:
+    """The composed tree as plain builtin types, not validated (cached, see the module text)."""
     overrides = [str(o) for o in overrides]
     root = Path(config_dir).resolve() if config_dir is not None else globals()["config_dir"]()
     if not (root / "config.yaml").is_file():
@@ -107,13 +119,17 @@ def compose(overrides: Iterable[str] = (), config_dir: str | os.PathLike | None 
     if data is None:
         data = _hydra_compose(root, overrides)
         _write_cached(cached, data)
-    # validated every time: the checks may be newer than the cached tree
-    validate(data)
-    # the survey's rater files are label files of the feature stage (expanded now: a folder's
-    # content may have changed since the tree was cached)
-    from icrcage.survey.settings import with_rater_files
+    return data
 
-    return with_rater_files(data)
+
+def section_defaults(name: str, config_dir: str | os.PathLike | None = None) -> dict:
+    """The ``name`` section of the tree composed with no override (a fresh copy): the defaults a
+    stage's Python API fills in for the keys a caller leaves out, read from the YAML, never
+    copied into Python."""
+    import copy
+
+    tree = compose_unchecked((), config_dir)
+    return copy.deepcopy(stage(tree, name))
 
 
 def _hydra_compose(root: Path, overrides: list[str]) -> dict:
@@ -195,7 +211,7 @@ def merge_defaults(defaults: Mapping[str, Any], section: Mapping[str, Any] | Non
     """``section`` over ``defaults``: nested mappings merged key by key, anything else replaced.
 
     A stage's Python API takes a partial section (a test's, a notebook's) and fills in the rest
-    from its ``DEFAULTS``, which mirror ``config/<stage>/default.yaml``.
+    from :func:`section_defaults`.
     """
     out = dict(defaults)
     for key, value in (section or {}).items():
@@ -316,12 +332,19 @@ def _hydra_value(value: Any) -> str:
 # Validation
 
 
-def validate(cfg: Mapping[str, Any]) -> None:
+def validate(cfg: Mapping[str, Any], schemas: Mapping[str, Any] | None = None) -> None:
     """Raise UserError (one line) for an impossible value; return None when the tree is usable.
 
+    Every section named in ``schemas`` is checked by its schema (``schema.check(section, name)``).
     Each key is checked on its own (a job composes the default tree plus the few keys it needs,
     so checks across keys would see a mix); :func:`validate_dag` checks how keys fit together.
     """
+    schemas = dict(schemas or {})
+    for name, schema in schemas.items():
+        if name not in cfg:
+            raise UserError(f"config: section {name!r} is missing")
+        schema.check(cfg[name], name)
+    # TODO(schemas): the checks below move into the stages' schemas, section by section
     for name in STAGES:
         if not isinstance(cfg.get(name), Mapping):
             raise UserError(f"config: section {name!r} is missing")

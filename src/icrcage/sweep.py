@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from icrcage.schemas import compose as compose_tree
 from icrcage import config as icfg
 from icrcage.errors import UserError
 
@@ -258,7 +259,7 @@ def plan(base_overrides: Sequence[str], sweep: str, name: str | None = None,
     """
     root = Path(config_dir) if config_dir is not None else icfg.config_dir()
     axes = parse_sweep(sweep)
-    base = icfg.compose(list(base_overrides), config_dir=root)
+    base = compose_tree(list(base_overrides), config_dir=root)
     check_axes(axes, base, root)
     name = name or default_name(axes)
     if not _NAME.match(name) or name == Path(STAGES_DIR).name:
@@ -273,7 +274,7 @@ def plan(base_overrides: Sequence[str], sweep: str, name: str | None = None,
         overrides = [*base_overrides, *(f"{a.key}={_as_base_type(a, v, base)}"
                                         for a, v in zip(axes, combo))]
         try:
-            cfg = icfg.compose(overrides, config_dir=root)
+            cfg = compose_tree(overrides, config_dir=root)
             icfg.validate_dag(cfg)
         except UserError as exc:
             raise UserError(f"sweep point {pname}: {exc}") from None

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from icrcage.schemas import compose as compose_tree
 from icrcage import config as icfg
 from icrcage import sweep as sweeps
 from icrcage.cli import run_stage_cli
@@ -44,7 +45,7 @@ def _body(argv: list[str], log) -> int:
         return 0
     from icrcage.sweep_summary import write_summary
 
-    tracking = icfg.stage(icfg.compose(base), "tracking")
+    tracking = icfg.stage(compose_tree(base), "tracking")
     write_summary(plan, Path(args.out or plan.dir), tracking_section=tracking)
     return 0
 

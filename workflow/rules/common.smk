@@ -9,6 +9,7 @@ from snakemake.utils import min_version
 
 from icrcage import cluster
 from icrcage import config as icfg
+from icrcage import schemas
 from icrcage import tracking
 from icrcage.errors import UserError
 from icrcage.grasp2d.stage import input_files as feature_inputs
@@ -44,7 +45,7 @@ def checked(function, *args, **kwargs):
 
 CONFIG_DIR = Path(workflow.basedir) / "config"
 OVERRIDES = checked(icfg.split_overrides, config.get("overrides", ""))
-CFG = checked(icfg.compose, OVERRIDES, config_dir=CONFIG_DIR)
+CFG = checked(schemas.compose, OVERRIDES, config_dir=CONFIG_DIR)
 checked(icfg.validate_dag, CFG)
 MESH = icfg.stage(CFG, "mesh")
 ICR = icfg.stage(CFG, "icr")

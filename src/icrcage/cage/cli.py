@@ -30,12 +30,13 @@ def main(argv: list[str] | None = None) -> int:
 
 def _run(argv: list[str], log: logging.Logger) -> int:
     from icrcage import config
+    from icrcage.schemas import compose as compose_tree
     from icrcage.cage.stage import check_section, object_names, run_object
     from icrcage.cli import parse_stage_args
 
     own, overrides, quiet = parse_stage_args(argv, USAGE, keys=("object",))
     log.setLevel(logging.WARNING if quiet else logging.INFO)
-    cfg = config.compose(overrides)
+    cfg = compose_tree(overrides)
     section = check_section(config.stage(cfg, "cage"))
     features = cfg.get("features") or {}
     for name in own.get("object") or object_names(section, features):

@@ -22,8 +22,9 @@ USAGE = "usage: icrcage features [-q] [KEY=VALUE ...]"
 def compose_config(overrides: list[str]) -> dict:
     """The whole config tree after ``overrides`` (:func:`icrcage.config.compose`)."""
     from icrcage import config
+    from icrcage.schemas import compose as compose_tree
 
-    return config.compose(list(overrides))
+    return compose_tree(list(overrides))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -177,8 +177,9 @@ def run_stage(overrides: list[str], meshes: str = "results/meshes",
     """The whole ICR stage from the config tree: objects x thetas x variants."""
     from .. import config as icfg
     from ..mesh.sources import object_names
+    from ..schemas import compose as compose_tree
 
-    cfg = icfg.compose(overrides)
+    cfg = compose_tree(overrides)
     icfg.validate_dag(cfg)
     icr = icfg.stage(cfg, "icr")
     objects = list(icr["objects"] or object_names(icfg.stage(cfg, "mesh")))

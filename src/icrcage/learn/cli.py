@@ -27,6 +27,7 @@ import logging
 import sys
 from pathlib import Path
 
+from icrcage.schemas import compose as compose_tree
 from icrcage.errors import UserError
 
 STEPS = ("cv", "predict", "tables", "figures", "all")
@@ -80,7 +81,7 @@ def run(args) -> None:
 
     from . import stage
 
-    cfg = config.compose(args.overrides)
+    cfg = compose_tree(args.overrides)
     learn, features = config.stage(cfg, "learn"), config.stage(cfg, "features")
     tracking = cfg.get("tracking")
     stage.check_section(learn)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import logging
 import sys
 
+from icrcage.schemas import compose as compose_tree
 from icrcage.errors import UserError
 
 __all__ = ["main", "parse_args", "mesh_config"]
@@ -39,7 +40,7 @@ def mesh_config(overrides: list[str]) -> dict:
     """The ``mesh`` section of the config tree after ``overrides`` (Hydra, :mod:`icrcage.config`)."""
     from icrcage import config
 
-    return config.stage(config.compose(list(overrides)), "mesh")
+    return config.stage(compose_tree(list(overrides)), "mesh")
 
 
 def main(argv: list[str] | None = None) -> int:

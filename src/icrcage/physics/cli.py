@@ -31,6 +31,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _run(argv: list[str], log: logging.Logger) -> int:
     from icrcage import config
+    from icrcage.schemas import compose as compose_tree
     from icrcage.cli import parse_stage_args
     from icrcage.physics.settings import check_section, object_names
     from icrcage.physics.stage import run_object
@@ -40,7 +41,7 @@ def _run(argv: list[str], log: logging.Logger) -> int:
         step, argv = argv[0], argv[1:]
     own, overrides, quiet = parse_stage_args(argv, USAGE, keys=("object",))
     log.setLevel(logging.WARNING if quiet else logging.INFO)
-    cfg = config.compose(overrides)
+    cfg = compose_tree(overrides)
     section = check_section(config.stage(cfg, "physics"))
     features = cfg.get("features") or {}
     if step == "correlations":

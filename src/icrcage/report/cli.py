@@ -27,7 +27,8 @@ def load_cfg(overrides: Sequence[str]) -> dict:
     for item in overrides:
         if "=" not in item or item.startswith("="):
             raise UserError(f"{item!r}: expected a config override key=value")
-    from icrcage.config import compose, stage
+    from icrcage.config import stage
+    from icrcage.schemas import compose
 
     return report_cfg(stage(compose(list(overrides)), "report"))
 

@@ -28,6 +28,7 @@ import logging
 import sys
 from pathlib import Path
 
+from icrcage.schemas import compose as compose_tree
 from icrcage.errors import UserError
 
 STEPS = ("plan", "serve", "invite", "export", "tables")
@@ -83,7 +84,7 @@ def _run(argv: list[str], log: logging.Logger) -> int:
 
     from .settings import check_section, plan_path
 
-    cfg = config.compose(overrides)
+    cfg = compose_tree(overrides)
     survey = check_section(config.stage(cfg, "survey"))
     features, learn = config.stage(cfg, "features"), config.stage(cfg, "learn")
     tracking = cfg.get("tracking")
