@@ -123,15 +123,18 @@ def test_stage_hashes_follow_what_each_stage_reads():
         node[last] = value
         return {s for s, h in sweeps.stage_hashes(cfg).items() if h != base[s]}
 
-    # the feature table and its readers; physics_correlations (in the physics folders) reads
-    # the table, so physics hashes all of features and the cages
-    chapter4 = {"physics", "features", "learn", "survey"}
+    # the feature table and its readers; the physics simulations read the polygons, contacts
+    # and friction angle only (their correlations, a stage of their own, read the table)
+    chapter4 = {"features", "physics_correlations", "learn", "survey"}
     assert changed("learn.train.iterations", 20) == {"learn", "survey"}
     assert changed("features.directions", 8) == chapter4
-    assert changed("features.contacts.n", 50) == {"cage", *chapter4}
-    assert changed("features.silhouettes.size", 30.0) == {"cage", *chapter4}  # the horse's polygon
+    assert changed("features.bbox", "axis") == chapter4
+    assert changed("features.theta_deg", 30.0) == {"physics", *chapter4}
+    assert changed("features.contacts.n", 50) == {"cage", "physics", *chapter4}
+    assert changed("features.silhouettes.size", 30.0) == {"cage", "physics", *chapter4}  # the horse
     assert changed("cage.planning.planner", "PRM") == {"cage", *chapter4}
-    assert changed("physics.trials", 2) == chapter4
+    assert changed("physics.trials", 2) == {"physics", *chapter4}
+    assert changed("physics.correlations.bins", 5) == {"physics_correlations"}
     assert changed("mesh.target_faces", 1000) == {"mesh", "icr", "report"}
     assert changed("icr.timing.repeats", 2) == {"icr", "report"}
     assert changed("icr.figure_theta", 10) == {"report"}
@@ -141,6 +144,9 @@ def test_stage_hashes_follow_what_each_stage_reads():
     # the folders the stage CLIs write to move with the hash; the plain defaults are the layout
     assert f"++learn.tables_dir={p.folders['learn']}/tables" in p.dir_overrides()
     assert p.replace_prefix()["results/meshes/"] == f"{p.folders['mesh']}/meshes/"
+    # the correlations' figures leave the simulations' figures folder for their own stage's
+    assert (p.replace_prefix()[f"{p.folders['physics']}/figures/fig_dp_"]
+            == f"{p.folders['physics_correlations']}/figures/fig_dp_")
 
 
 # ---- the DAG -------------------------------------------------------------------------------
@@ -162,6 +168,20 @@ def test_learning_sweep_runs_upstream_once():
     assert counts["sweep_summary"] == 1
     outputs = re.findall(r"^\s+output: (.*)$", out, re.M)
     assert outputs and all(f.startswith("results/sweeps/") for o in outputs for f in o.split(", "))
+
+
+def test_features_sweep_simulates_physics_once():
+    """Two points over a features key the simulations do not read: one physics job per object in
+    all, the correlations (which read the feature table) and the feature table once per point."""
+    sweep = "features.directions=8,16"
+    points = plan(sweep).points
+    counts = by_rule(job_counts(dry_run("experiment=quick", sweep)), points)
+    from icrcage.physics.settings import object_names
+
+    cfg = points[0].cfg
+    assert counts["physics"] == len(object_names(cfg["physics"], cfg["features"])), counts
+    assert counts["physics_correlations"] == 2 and counts["features"] == 2, counts
+    assert len({p.folders["physics"] for p in points}) == 1
 
 
 # ---- one run ------------------------------------------------------------------------------

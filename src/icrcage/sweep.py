@@ -47,7 +47,9 @@ class Stage:
       file holds; left out of the hash.
     after : upstream stages (their hashes enter this one's: a changed mesh changes the ICR).
     folders : what the stage writes: ``"meshes"`` is a folder ``results/meshes/`` its rules name
-      directly; ``"@features.out_dir"`` a config key naming a folder (default under ``results/``).
+      directly; ``"@features.out_dir"`` a config key naming a folder (default under ``results/``);
+      ``"@physics.figures_dir/fig_dp_"`` the files starting ``fig_dp_`` in the folder of a key
+      that another stage owns (their rule must take its folder from its output paths).
     """
 
     keys: tuple[str, ...]
@@ -60,20 +62,26 @@ class Stage:
 STAGES: dict[str, Stage] = {
     "mesh": Stage(("mesh",), (), ("meshes", "logs/mesh"), ignore=("mesh.out_dir",)),
     "icr": Stage(("icr",), ("mesh",), ("icr", "logs/icr"),
-                 ignore=("icr.thetas", "icr.objects", "icr.figure_theta")),
+                 ignore=("icr.thetas", "icr.objects", "icr.figure_theta", "icr.out_dir")),
     "report": Stage(("report", "icr.thetas", "icr.objects", "icr.figure_theta"), ("icr",),
                     ("tables", "figures", "logs/report")),
     "cage": Stage(("cage", "features.contacts", "features.silhouettes"), (),
                   ("@cage.out_dir", "@cage.figures_dir", "logs/cage"), ignore=("cage.objects",)),
-    # physics_correlations, in this stage's folders, reads the feature table (which reads D_P,
-    # this stage's own): so the whole features section and the cages enter, and a features key
-    # reruns the simulations too (correct, not the least work)
-    "physics": Stage(("physics", "features"), ("cage",),
-                     ("@physics.out_dir", "@physics.tables_dir", "@physics.figures_dir",
-                      "logs/physics"), ignore=("physics.objects",)),
+    # the simulations read an object's polygon (a known object's file, a silhouette's section),
+    # its contacts and the friction angle (icrcage.physics.settings.job_overrides), no cage
+    "physics": Stage(("physics", "features.contacts", "features.theta_deg",
+                      "features.silhouettes"), (),
+                     ("@physics.out_dir", "@physics.figures_dir", "logs/physics"),
+                     ignore=("physics.objects", "physics.correlations")),
     "features": Stage(("features",), ("cage", "physics"),
                       ("@features.out_dir", "@features.objects_dir", "@features.figures_dir",
                        "logs/features")),
+    # physics_correlations reads the feature table: its own folders, so that a features key
+    # reruns the correlations per point and the simulations once; its figures share
+    # physics.figures_dir with the simulations' (the fig_dp_ files move)
+    "physics_correlations": Stage(("physics.correlations", "physics.figures"), ("features",),
+                                  ("@physics.tables_dir", "@physics.figures_dir/fig_dp_",
+                                   "logs/physics_correlations")),
     "learn": Stage(("learn", "features.labels"), ("features",),
                    ("@learn.out_dir", "@learn.tables_dir", "@learn.figures_dir", "logs/learn")),
     "survey": Stage(("survey", "features.theta_deg"), ("learn",),
@@ -126,18 +134,30 @@ class Point:
         out = []
         for stage, spec in STAGES.items():
             for folder in spec.folders:
-                if folder.startswith("@") and _get(self.cfg, folder[1:], None) is not None:
-                    key = folder[1:]
+                key = folder[1:]
+                if folder.startswith("@") and "/" not in key and _get(self.cfg, key, None) is not None:
                     plain = _relative_to_results(_get(self.cfg, key), key)
                     out.append(f"++{key}={self.folders[stage]}/{plain}")
         return out
 
     def replace_prefix(self) -> dict[str, str]:
         """The folders the rules name directly (``results/meshes/``), mapped to the point's
-        stage folders: Snakemake's ``replace_prefix`` of the point's module."""
-        return {f"results/{folder}/": f"{self.folders[stage]}/{folder}/"
-                for stage, spec in STAGES.items()
-                for folder in spec.folders if not folder.startswith("@")}
+        stage folders, and the files of a stage in a folder another stage owns
+        (``.../physics-<hash>/figures/fig_dp_`` -> ``.../physics_correlations-<hash>/...``):
+        Snakemake's ``replace_prefix`` of the point's module."""
+        out = {}
+        for stage, spec in STAGES.items():
+            for folder in spec.folders:
+                if not folder.startswith("@"):
+                    out[f"results/{folder}/"] = f"{self.folders[stage]}/{folder}/"
+                elif "/" in folder:
+                    key, files = folder[1:].split("/", 1)
+                    if _get(self.cfg, key, None) is None:
+                        continue
+                    plain = _relative_to_results(_get(self.cfg, key), key)
+                    out[f"{self.folders[_owner(key)]}/{plain}/{files}"] = (
+                        f"{self.folders[stage]}/{plain}/{files}")
+        return out
 
     def module_overrides(self) -> list[str]:
         """What the point's module composes: its overrides and the stage folders."""
@@ -289,7 +309,8 @@ def stage_hashes(cfg: Mapping[str, Any]) -> dict[str, str]:
     """stage -> 10 hex digits of sha256 over the config it depends on (its keys, less the
     ignored ones and every stage's output folders) and its upstream stages' hashes."""
     hashes: dict[str, str] = {}
-    folders = {f[1:] for spec in STAGES.values() for f in spec.folders if f.startswith("@")}
+    folders = {f[1:].split("/")[0] for spec in STAGES.values() for f in spec.folders
+               if f.startswith("@")}
     for stage, spec in STAGES.items():
         skip = {*spec.ignore, *folders}
         part = {key: _without(_get(cfg, key, None), key, skip) for key in spec.keys}
@@ -336,6 +357,11 @@ def _without(value: Any, key: str, skip: set[str]) -> Any:
     if not isinstance(value, Mapping):
         return value
     return {k: _without(v, f"{key}.{k}", skip) for k, v in value.items() if f"{key}.{k}" not in skip}
+
+
+def _owner(key: str) -> str:
+    """The stage whose folders hold the whole folder of config key ``key``."""
+    return next(stage for stage, spec in STAGES.items() if f"@{key}" in spec.folders)
 
 
 def _relative_to_results(folder: Any, key: str) -> str:

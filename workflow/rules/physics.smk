@@ -12,6 +12,18 @@ localrules:
     physics_correlations,
 
 
+def physics_correlations_overrides(wildcards, output):
+    """The physics section, its tables and figures folders those of the rule's outputs (a sweep
+    moves the correlations' files apart from the simulations', icrcage.sweep.STAGES), and where
+    the feature table is."""
+    folders = {"tables_dir": str(Path(output[0]).parent)}
+    if len(output) > 2:  # the figures
+        folders["figures_dir"] = str(Path(output[2]).parent)
+    return icfg.to_overrides("physics", {**PHYSICS, **folders}) + icfg.to_overrides(
+        "features", {"out_dir": FEATURES["out_dir"]}
+    )
+
+
 rule physics:
     input:
         polygon=cage_polygon,
@@ -48,10 +60,9 @@ rule physics_correlations:
             for f in PHYSICS_CORRELATIONS
         ],
     log:
-        "results/logs/physics/correlations.log",
+        "results/logs/physics_correlations/correlations.log",
     params:
-        config=icfg.to_overrides("physics", PHYSICS)
-        + icfg.to_overrides("features", {"out_dir": FEATURES["out_dir"]}),
+        config=physics_correlations_overrides,
     conda:
         "../envs/icrcage.yaml"
     shell:
