@@ -113,3 +113,69 @@ def test_stage_mode_without_meshes_says_what_to_run(tmp_path):
     proc = icrcage("icr", "experiment=quick", cwd=tmp_path)
     assert proc.returncode == 2
     assert "run `icrcage mesh` first" in proc.stderr and "Traceback" not in proc.stderr
+
+
+# ---- key=value forms (one CLI style, issue 17) ----------------------------------------------
+
+
+def error_lines(capsys) -> list[str]:
+    return capsys.readouterr().err.strip().splitlines()
+
+
+def test_single_mesh_key_value_sets_what_its_flag_sets(sphere_m, tmp_path, monkeypatch):
+    """`icr.max_opening=D` / `icr.threads=N` after the flags run as `--max-opening D` /
+    `--threads N`; a flag given wins over its key."""
+    from icrcage import cli
+
+    monkeypatch.setenv("ICRCAGE_TRACKING", "0")
+    base = ["icr", str(sphere_m), "--theta", "20", "--no-track"]
+    assert cli.main([*base, "--threads", "1", "--max-opening", "1.5", "--out",
+                     str(tmp_path / "flag")]) == 0
+    assert cli.main([*base, "--out", str(tmp_path / "key"), "icr.max_opening=1.5",
+                     "icr.threads=1", "icr.backend=cpu"]) == 0
+    assert cli.main([*base, "--threads", "1", "--out", str(tmp_path / "both"),
+                     "icr.threads=2"]) == 0
+    flag, key, both = (json.loads((tmp_path / d / "summary.json").read_text())
+                       for d in ("flag", "key", "both"))
+    assert key["max_opening"] == flag["max_opening"] == 1.5
+    assert key["threads"] == flag["threads"] == both["threads"] == 1
+    drop = ("timing_s", "peak_rss_mb", "timing_runs_s", "mesh")
+    assert {k: v for k, v in key.items() if k not in drop} == \
+        {k: v for k, v in flag.items() if k not in drop}
+
+
+@pytest.mark.parametrize("override,message", [
+    ("icr.thetas=[10]", "icr.thetas=[10]: not a setting of one mesh's run"),
+    ("icr.threads=0", "icr.threads"),
+    ("icr.backend=gpu", "icr.backend"),
+])
+def test_single_mesh_bad_key_is_one_error_line(sphere_m, tmp_path, capsys, override, message):
+    from icrcage import cli
+
+    out = tmp_path / "o"
+    assert cli.main(["icr", str(sphere_m), "--theta", "20", "--out", str(out), "--no-track",
+                     override]) == 2
+    lines = error_lines(capsys)
+    assert len(lines) == 1 and lines[0].startswith("error: ") and message in lines[0], lines
+    assert not out.exists()
+
+
+def test_stage_mode_reads_and_writes_the_configured_folders(tmp_path, monkeypatch, capsys):
+    """`icrcage icr mesh.out_dir=M icr.out_dir=O ...`: the stage reads M/<object>.ply and writes
+    O/<object>/theta<θ>/<variant>/ (and nothing under the default results/icr)."""
+    from icrcage import cli
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("ICRCAGE_TRACKING", "0")
+    write_ply(tmp_path / "meshes" / "sphere_s.ply", *ico_sphere(1))
+    args = ["icr", "mesh.out_dir=meshes", "icr.out_dir=icr_out", "icr.objects=[sphere_s]",
+            "icr.thetas=[20]", "icr.threads=1", "icr.timing.backends=[cpu-t1]"]
+    assert cli.main([*args, "-q"]) == 0
+    found = [p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("summary.json")]
+    assert found == ["icr_out/sphere_s/theta20/cpu-t1/summary.json"]
+    assert "ICR at theta" not in capsys.readouterr().err  # -q: warnings only
+    assert cli.main([*args, "icr.nonsense=1"]) == 2
+    lines = error_lines(capsys)
+    assert len(lines) == 1 and lines[0].startswith("error: ") and "icr.nonsense" in lines[0]
+    assert cli.main(["icr", "icr.thetas=[20]", "banana.ply"]) == 2
+    assert "required: --theta" in capsys.readouterr().err  # a MESH: the single-mesh flags apply

@@ -13,3 +13,4 @@ timing:
   repeats_by_variant: {reference-t1: 1}
 figure_theta: 20            # theta of figures 8 and 9; one of `thetas`
 max_opening: null           # the hand's opening (mesh units): pairs of triangles whose centroids lie farther apart never form an ICR; null = no limit
+out_dir: results/icr        # `icrcage icr [key=value ...]` writes here; tables and figures read it (the Snakefile names its own paths)

@@ -1,14 +1,26 @@
-"""``icrcage icr MESH --theta DEG [--backend reference|cpu|cuda|auto] [--threads N] [--out DIR]
-[--max-opening D]``.
+"""``icrcage icr``: the ICR stage, or the ICRs of one mesh.
 
-Runs the ICR engine on one mesh exactly as given (no remeshing, face order kept) and writes
-``summary.json``, ``element_q.npz``, ``regions.npz`` and ``best_icr.ply`` to DIR.
+    icrcage icr [-q] [KEY=VALUE ...]
+    icrcage icr MESH --theta DEG [--backend reference|cpu|cuda|auto] [--threads N] [--out DIR]
+                [--max-opening D] [--repeats R] [--triplets] [--no-track] [icr.KEY=VALUE ...]
+
+Without MESH, the whole stage of the config tree (:func:`run_stage`): every object of
+``icr.objects`` (null: the mesh section's) at every ``icr.thetas`` and variant, read from
+``mesh.out_dir``/<object>.ply, written to ``icr.out_dir``/<object>/theta<θ>/<variant>/; every
+``KEY=VALUE`` is a Hydra override (``experiment=quick``, ``icr.thetas=[10,20]``).
+
+With MESH, the ICR engine on that one mesh exactly as given (no remeshing, face order kept):
+``summary.json``, ``element_q.npz``, ``regions.npz`` and ``best_icr.ply`` in DIR. After the flags,
+``icr.backend=B``, ``icr.threads=N`` and ``icr.max_opening=D`` set what their flag sets (a flag
+given wins); any other key is refused. A bad input prints one line ``error: <reason>`` and the
+exit status is 2.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import re
 import statistics
 from pathlib import Path
 
@@ -17,11 +29,18 @@ from ..errors import UserError
 log = logging.getLogger("icrcage.icr")
 
 
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line ``error: ...``, rc 2, instead of argparse's usage + exit
+        raise UserError(f"icrcage icr: {message}")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="icrcage icr", description=__doc__.splitlines()[0])
+    # no usage line of its own: `icrcage icr --help` starts with the STAGES line (icrcage.cli)
+    p = _Parser(prog="icrcage icr", usage=argparse.SUPPRESS,
+                                description=__doc__.split("\n\n", 2)[2].strip())
     p.add_argument("mesh", help="mesh file (PLY, OBJ, STL, OFF, GLB), used as given")
     p.add_argument("--theta", type=float, required=True, help="friction-cone half-angle, degrees")
-    p.add_argument("--backend", default="cpu",
+    p.add_argument("--backend", default=None,
                    help="reference, cpu, cuda (an NVIDIA GPU; `make gpu` installs pycuda) or auto "
                         "(cuda where it can run, else cpu; the summary records which ran); "
                         "default cpu")
@@ -172,9 +191,13 @@ def _track(summary: dict, out) -> None:
             run.log_artifact(Path(out) / name)
 
 
-def run_stage(overrides: list[str], meshes: str = "results/meshes",
-              out: str = "results/icr") -> list[dict]:
-    """The whole ICR stage from the config tree: objects x thetas x variants."""
+def run_stage(overrides: list[str], meshes: str | None = None,
+              out: str | None = None) -> list[dict]:
+    """The whole ICR stage from the config tree: objects x thetas x variants.
+
+    ``meshes`` (default ``mesh.out_dir``) holds <object>.ply; ``out`` (default ``icr.out_dir``)
+    gets <object>/theta<θ>/<variant>/.
+    """
     from .. import config as icfg
     from ..mesh.sources import object_names
     from ..schemas import compose as compose_tree
@@ -182,6 +205,8 @@ def run_stage(overrides: list[str], meshes: str = "results/meshes",
     cfg = compose_tree(overrides)
     icfg.validate_dag(cfg)
     icr = icfg.stage(cfg, "icr")
+    meshes = meshes or icfg.stage(cfg, "mesh").get("out_dir") or "results/meshes"
+    out = out or icr.get("out_dir") or "results/icr"
     objects = list(icr["objects"] or object_names(icfg.stage(cfg, "mesh")))
     missing = [o for o in objects if not (Path(meshes) / f"{o}.ply").exists()]
     if missing:
@@ -199,15 +224,67 @@ def run_stage(overrides: list[str], meshes: str = "results/meshes",
     return summaries
 
 
+USAGE = ("usage: icrcage icr [-q] [KEY=VALUE ...] | icrcage icr MESH --theta DEG [--backend B] "
+         "[--threads N] [--out DIR] [...] [icr.KEY=VALUE ...]")
+
+#: the config keys the single-mesh form takes after its flags -> the flag's argument they set
+MESH_KEYS = {"icr.backend": "backend", "icr.threads": "threads", "icr.max_opening": "max_opening"}
+#: the flags of the single-mesh form that take a value (a KEY=VALUE after one is that value)
+VALUE_FLAGS = ("--theta", "--backend", "--threads", "--out", "--repeats", "--max-opening")
+_OVERRIDE = re.compile(r"^[+~]{0,2}[A-Za-z_][\w.\-]*=")
+
+
+def split_overrides(argv: list[str]) -> tuple[list[str], list[str]]:
+    """(the arguments for the flags' parser, the ``KEY=VALUE`` overrides) of ``icrcage icr``."""
+    flags, overrides = [], []
+    for k, arg in enumerate(argv):
+        after_flag = k > 0 and argv[k - 1] in VALUE_FLAGS
+        (overrides if _OVERRIDE.match(arg) and not after_flag else flags).append(arg)
+    return flags, overrides
+
+
+def mesh_settings(overrides: list[str]) -> dict:
+    """:func:`run`'s arguments that ``icr.backend=``, ``icr.threads=``, ``icr.max_opening=``
+    overrides set, their values checked with the config tree; any other key is a UserError."""
+    if not overrides:
+        return {}
+    given = []
+    for item in overrides:
+        key = item.split("=", 1)[0].lstrip("+~")
+        if key not in MESH_KEYS:
+            raise UserError(f"{item}: not a setting of one mesh's run (it takes "
+                            f"{', '.join(k + '=' for k in MESH_KEYS)}); without MESH, "
+                            "`icrcage icr KEY=VALUE ...` runs the whole stage")
+        given.append(key)
+    from ..config import stage
+    from ..schemas import compose as compose_tree
+
+    icr = stage(compose_tree(overrides), "icr")
+    return {MESH_KEYS[key]: icr[key.split(".", 1)[1]] for key in given}
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(argv or [])
-    if not argv or all("=" in a and not a.startswith("-") for a in argv):
-        run_stage(argv)
+    flags, overrides = split_overrides(argv)
+    if all(a in ("-q", "--quiet") for a in flags):  # no MESH: the whole stage
+        from ..cli import parse_stage_args
+
+        _, overrides, quiet = parse_stage_args(argv, USAGE)
+        old = log.level
+        log.setLevel(logging.WARNING if quiet else old)
+        try:
+            run_stage(overrides)
+        finally:
+            log.setLevel(old)
         return 0
-    args = build_parser().parse_args(argv)
-    run(args.mesh, args.theta, backend=args.backend, threads=args.threads, out=args.out,
-        repeats=args.repeats, track=not args.no_track, triplets=args.triplets,
-        max_opening=args.max_opening)
+    args = build_parser().parse_args(flags)
+    settings = {"backend": args.backend, "threads": args.threads, "max_opening": args.max_opening}
+    for name, value in mesh_settings(overrides).items():
+        if settings[name] is None:  # a flag given wins over its key
+            settings[name] = value
+    run(args.mesh, args.theta, backend=settings["backend"] or "cpu", threads=settings["threads"],
+        out=args.out, repeats=args.repeats, track=not args.no_track, triplets=args.triplets,
+        max_opening=settings["max_opening"])
     return 0
 
 
