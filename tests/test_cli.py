@@ -62,3 +62,28 @@ def test_log_handler_follows_stderr_after_the_first_stream_is_closed(monkeypatch
     monkeypatch.setattr("sys.stderr", second)
     logging.getLogger("icrcage.test").info("to the second stream")
     assert second.getvalue().rstrip().endswith("INFO icrcage.test: to the second stream")
+
+
+# ---- one CLI style (issue 17): one usage line per stage ------------------------------------
+
+
+def test_every_stage_help_starts_with_its_one_usage_line(capsys):
+    """`icrcage <stage> --help` opens with the STAGES table's usage line, rc 0; `icrcage --help`
+    lists that same line for every stage; a stage module's own USAGE (its error messages') is
+    the same line."""
+    import importlib
+
+    from icrcage import cli
+
+    assert cli.main(["--help"]) == 0
+    overview = capsys.readouterr().out
+    for name, command in cli.STAGES.items():
+        assert command.usage.startswith(f"icrcage {name} ")
+        assert command.usage in overview
+        assert cli.main([name, "--help"]) == 0, name
+        assert capsys.readouterr().out.splitlines()[0] == f"usage: {command.usage}"
+    own = {"mesh": "USAGE", "icr": "USAGE", "cage": "USAGE", "physics": "USAGE",
+           "features": "USAGE", "tables": "TABLES_USAGE", "figures": "FIGURES_USAGE"}
+    for name, constant in own.items():
+        module = importlib.import_module(cli.STAGES[name].module)
+        assert getattr(module, constant) == f"usage: {cli.STAGES[name].usage}", name

@@ -12,61 +12,74 @@ import importlib
 import logging
 import sys
 from collections.abc import Sequence
+from typing import NamedTuple
 
 from icrcage import __version__
 from icrcage.errors import UserError
 
-#: stage -> (module whose ``main(argv) -> int`` runs it, argv prefix, one-line description)
-STAGES: dict[str, tuple[str, tuple[str, ...], str]] = {
-    "mesh": (
-        "icrcage.mesh.cli",
-        (),
-        "prepare the objects' meshes: results/meshes/<object>.ply + .json  [key=value ...]",
+class StageCommand(NamedTuple):
+    """One ``icrcage <stage>``: the module whose ``main(argv) -> int`` runs it, the argv prefix
+    handed to it, its usage line (the stage's own ``USAGE``, less ``usage: ``) and what it does."""
+
+    module: str
+    prefix: tuple[str, ...]
+    usage: str
+    description: str
+
+
+#: stage -> its command; every stage reads ``icrcage <stage> [own keys] [-q] [KEY=VALUE ...]``
+STAGES: dict[str, StageCommand] = {
+    "mesh": StageCommand(
+        "icrcage.mesh.cli", (),
+        "icrcage mesh [object=NAME[,NAME...]] [out=DIR] [-q] [KEY=VALUE ...]",
+        "prepare the objects' meshes: mesh.out_dir/<object>.ply + .json",
     ),
-    "icr": (
-        "icrcage.icr.cli",
-        (),
-        "compute the ICRs of one mesh: icr MESH --theta DEG [--backend B] [--threads N] [--out DIR]",
+    "icr": StageCommand(
+        "icrcage.icr.cli", (),
+        "icrcage icr [-q] [KEY=VALUE ...] | icrcage icr MESH --theta DEG [--backend B] "
+        "[--threads N] [--out DIR] [...] [icr.KEY=VALUE ...]",
+        "the ICRs of every configured object into icr.out_dir, or of one MESH into --out DIR",
     ),
-    "tables": (
-        "icrcage.report.cli",
-        ("tables",),
-        "regenerate tables 1 and 2 from ICR summaries: --summaries DIR --out DIR [key=value ...]",
+    "tables": StageCommand(
+        "icrcage.report.cli", ("tables",),
+        "icrcage tables [-q] [KEY=VALUE ...]",
+        "tables 1 and 2 from the ICR summaries of icr.out_dir: report.tables_dir/table{1,2}",
     ),
-    "figures": (
-        "icrcage.report.cli",
-        ("figures",),
-        "draw figures 8 and 9 of one object: --object NAME --mesh PLY --icr DIR --out DIR",
+    "figures": StageCommand(
+        "icrcage.report.cli", ("figures",),
+        "icrcage figures [object=NAME[,NAME...]] [-q] [KEY=VALUE ...]",
+        "figures 8 and 9 of each object: report.figures_dir/fig{8,9}_<object>.png",
     ),
-    "cage": (
-        "icrcage.cage.cli",
-        (),
-        "partial-cage scores of 2D grasps (OMPL + pymunk): results/cage/<object>.parquet  [key=value ...]",
+    "cage": StageCommand(
+        "icrcage.cage.cli", (),
+        "icrcage cage [object=NAME] [-q] [KEY=VALUE ...]",
+        "partial-cage scores of 2D grasps (OMPL + pymunk): cage.out_dir/<object>.parquet",
     ),
-    "physics": (
-        "icrcage.physics.cli",
-        (),
-        "physics-simulated grasp labels D_P (pymunk pinch, lift, shake): results/physics/<object>.parquet  [key=value ...]",
+    "physics": StageCommand(
+        "icrcage.physics.cli", (),
+        "icrcage physics [object=NAME | correlations] [-q] [KEY=VALUE ...]",
+        "physics-simulated grasp labels D_P (pymunk pinch, lift, shake): "
+        "physics.out_dir/<object>.parquet",
     ),
-    "features": (
-        "icrcage.grasp2d.cli",
-        (),
-        "the 2D grasp feature table of chapter 4 (parquet, object JSON, figures)  [key=value ...]",
+    "features": StageCommand(
+        "icrcage.grasp2d.cli", (),
+        "icrcage features [-q] [KEY=VALUE ...]",
+        "the 2D grasp feature table of chapter 4 (parquet, object JSON, figures)",
     ),
-    "learn": (
-        "icrcage.learn.cli",
-        (),
-        "grasp-quality networks of chapter 4.5: 10-fold CV, tables 6-11, figures 17-40  [key=value ...]",
+    "learn": StageCommand(
+        "icrcage.learn.cli", (),
+        "icrcage learn cv|predict|tables|figures|all [--OPTION VALUE ...] [-q] [KEY=VALUE ...]",
+        "grasp-quality networks of chapter 4.5: 10-fold CV, tables 6-11, figures 17-40",
     ),
-    "sweep": (
-        "icrcage.sweep_cli",
-        (),
-        "a config sweep's points (plan) and comparison (summary): --sweep 'key=a,b ...' [--overrides ...]",
+    "sweep": StageCommand(
+        "icrcage.sweep_cli", (),
+        "icrcage sweep plan|summary --sweep 'KEY=a,b ...' [--overrides '...'] [--name NAME]",
+        "a config sweep's points (plan) and comparison (summary)",
     ),
-    "survey": (
-        "icrcage.survey.cli",
-        (),
-        "the grasp survey of chapter 4.3: plan | serve | invite NAME | export | tables  [key=value ...]",
+    "survey": StageCommand(
+        "icrcage.survey.cli", (),
+        "icrcage survey plan|serve|invite NAME|export|tables [--OPTION VALUE ...] [KEY=VALUE ...]",
+        "the grasp survey of chapter 4.3",
     ),
 }
 
@@ -75,6 +88,7 @@ LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
 
 def usage() -> str:
     width = max(len(s) for s in STAGES)
+    indent = " " * (width + 4)
     lines = [
         "usage: icrcage <stage> [args ...]",
         "",
@@ -84,7 +98,8 @@ def usage() -> str:
         "",
         "stages:",
     ]
-    lines += [f"  {name:<{width}}  {desc}" for name, (_, _, desc) in STAGES.items()]
+    for name, command in STAGES.items():
+        lines += [f"  {name:<{width}}  {command.description}", f"{indent}{command.usage}"]
     lines += ["", "icrcage <stage> --help shows a stage's arguments."]
     return "\n".join(lines)
 
@@ -203,11 +218,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     if name not in STAGES:
         print(f"error: unknown stage {name!r} (choose from: {', '.join(STAGES)})", file=sys.stderr)
         return 2
-    module_name, prefix, _ = STAGES[name]
+    command = STAGES[name]
     setup_logging()
     try:
-        module = importlib.import_module(module_name)
-        code = module.main([*prefix, *rest])
+        module = importlib.import_module(command.module)
+        if any(a in ("-h", "--help") for a in rest):  # the one usage line, then the stage's help
+            print(f"usage: {command.usage}\n")
+            sys.stdout.flush()
+            try:
+                return int(module.main([*command.prefix, *rest]) or 0)
+            except SystemExit as exc:  # argparse's help
+                return int(exc.code or 0)
+        code = module.main([*command.prefix, *rest])
     except UserError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
