@@ -62,7 +62,7 @@ def test_tables_cli_bad_inputs(tmp_path, capsys):
     assert cli.main(["tables", "--summaries", str(root), "--out", str(tmp_path / "o")]) == 2
     assert one_error_line(capsys).startswith(f"error: {path}: not valid JSON")
     assert cli.main(["tables", "--summaries", str(root), "notanoverride"]) == 2
-    assert "key=value" in one_error_line(capsys)
+    assert "expected KEY=VALUE" in one_error_line(capsys)
     assert not (tmp_path / "o").exists()
 
 

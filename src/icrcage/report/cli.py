@@ -1,11 +1,24 @@
 """Command line of the report stage: ``icrcage tables`` and ``icrcage figures``.
 
-``main(["tables", ...])`` / ``main(["figures", ...])`` (the top-level ``icrcage`` command hands its
-arguments here, subcommand first); ``tables_main`` and ``figures_main`` take the arguments after
-the subcommand. Trailing ``key=value`` arguments are config overrides (Hydra syntax, e.g.
-``report.figures.dpi=150``), composed by :mod:`icrcage.config`; the ``report`` section is merged
-over :data:`icrcage.report.published.DEFAULT_REPORT_CFG`. Bad inputs print ``error: <message>``
-on one line and return 2.
+    icrcage tables [-q] [KEY=VALUE ...]
+    icrcage figures [object=NAME[,NAME...]] [-q] [KEY=VALUE ...]
+
+``tables``: Tables 1 and 2 (CSV + Markdown) from the ICR summaries under ``icr.out_dir``
+(<object>/theta<θ>/<variant>/summary.json) into ``report.tables_dir``; the summaries' triangle
+counts are checked against ``mesh.out_dir``/<object>.ply when that folder exists.
+``figures``: Figures 8 and 9 (PNG) of each object (default ``report.figures.objects``, null: every
+ICR object) from ``mesh.out_dir``/<object>.ply and its main variant's ICR output at
+``icr.figure_theta`` (``icr.out_dir``/<object>/theta<θ>/<icr.backend>-t<icr.threads>/), into
+``report.figures_dir``. Every ``KEY=VALUE`` is a Hydra override of the whole tree
+(``report.figures.dpi=150``, ``report.tables.table2.title=Spheres``, ``experiment=quick``).
+
+The folders may also be named by the flags of earlier releases (what the Snakefile's rules
+pass): ``tables --summaries DIR --out DIR [--meshes DIR]`` (the meshes are then checked only when
+``--meshes`` is given) and ``figures --object NAME [--mesh PLY] [--icr DIR] [--out DIR]``; a flag
+wins over its key. ``main(["tables", ...])`` / ``main(["figures", ...])``: the top-level
+``icrcage`` command hands its arguments here, subcommand first; ``tables_main`` and
+``figures_main`` take the arguments after the subcommand. A bad input prints one line
+``error: <message>`` and the exit status is 2.
 """
 
 from __future__ import annotations
@@ -21,75 +34,133 @@ from icrcage.report.published import report_cfg
 
 log = logging.getLogger("icrcage.report")
 
+TABLES_USAGE = "usage: icrcage tables [-q] [KEY=VALUE ...]"
+FIGURES_USAGE = "usage: icrcage figures [object=NAME[,NAME...]] [-q] [KEY=VALUE ...]"
+
+
+def load_tree(overrides: Sequence[str]) -> dict:
+    """The whole config tree for these ``key=value`` overrides, validated."""
+    from icrcage.schemas import compose
+
+    return compose(list(overrides))
+
 
 def load_cfg(overrides: Sequence[str]) -> dict:
     """The effective report settings for these ``key=value`` overrides."""
-    for item in overrides:
-        if "=" not in item or item.startswith("="):
-            raise UserError(f"{item!r}: expected a config override key=value")
     from icrcage.config import stage
-    from icrcage.schemas import compose
 
-    return report_cfg(stage(compose(list(overrides)), "report"))
+    return report_cfg(stage(load_tree(overrides), "report"))
 
 
 def _run(fn, argv: Sequence[str]) -> int:
     from icrcage.cli import setup_logging
 
     setup_logging()
+    old = log.level
     try:
         fn(list(argv))
     except UserError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    finally:
+        log.setLevel(old)
     return 0
 
 
-def _tables(argv: list[str]) -> None:
-    from icrcage.report.tables import make_tables
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line ``error: ...``, rc 2, instead of argparse's usage + exit
+        raise UserError(f"{self.prog}: {message}")
 
-    p = argparse.ArgumentParser(prog="icrcage tables",
-                                description="Tables 1 and 2 (CSV + Markdown) from the ICR summaries.")
-    p.add_argument("--summaries", type=Path, default=Path("results/icr"),
-                   help="root of <object>/theta<θ>/<variant>/summary.json (default: results/icr)")
-    p.add_argument("--out", type=Path, default=Path("results/tables"),
-                   help="output folder for table1.csv/.md, table2.csv/.md (default: results/tables)")
-    p.add_argument("--meshes", type=Path, default=None,
-                   help="processed meshes folder (<object>.ply): check the summaries' triangle counts")
-    p.add_argument("overrides", nargs="*", metavar="key=value", help="config overrides")
-    args = p.parse_args(argv)
-    cfg = load_cfg(args.overrides)
+
+def _parse(parser: argparse.ArgumentParser, argv: list[str], usage: str,
+           keys: Sequence[str] = ()) -> tuple[argparse.Namespace, dict, dict]:
+    """The alias flags, the stage's own ``KEY=a,b`` arguments and the composed tree."""
+    from icrcage.cli import parse_stage_args
+
+    parser.add_argument("-q", "--quiet", action="store_true", help="warnings only")
+    parser.add_argument("overrides", nargs="*", metavar="KEY=VALUE", help="config overrides")
+    args = parser.parse_intermixed_args(argv)
+    own, overrides, _ = parse_stage_args(args.overrides, usage, keys=keys)
+    log.setLevel(logging.WARNING if args.quiet else logging.INFO)
+    return args, own, load_tree(overrides)
+
+
+def _tables(argv: list[str]) -> None:
+    from icrcage.config import stage
+    from icrcage.report.tables import make_tables
     from icrcage.tracking import stage_run
 
-    with stage_run("tables", params={"summaries": str(args.summaries), **cfg}) as run:
-        tables = make_tables(args.summaries, args.out, cfg, meshes_dir=args.meshes)
+    p = _Parser(prog="icrcage tables", usage=argparse.SUPPRESS,
+                description="Tables 1 and 2 (CSV + Markdown) from the ICR summaries.")
+    p.add_argument("--summaries", type=Path, default=None,
+                   help="alias of icr.out_dir=DIR: root of <object>/theta<θ>/<variant>/summary.json")
+    p.add_argument("--out", type=Path, default=None, help="alias of report.tables_dir=DIR")
+    p.add_argument("--meshes", type=Path, default=None,
+                   help="processed meshes folder (<object>.ply): check the summaries' triangle counts")
+    args, _, tree = _parse(p, argv, TABLES_USAGE)
+    cfg = report_cfg(stage(tree, "report"))
+    summaries = args.summaries or Path(stage(tree, "icr").get("out_dir") or "results/icr")
+    out = args.out or Path(cfg.get("tables_dir") or "results/tables")
+    meshes = args.meshes
+    if meshes is None and args.summaries is None:  # the key=value form: the configured meshes
+        folder = Path(stage(tree, "mesh").get("out_dir") or "results/meshes")
+        meshes = folder if folder.is_dir() else None
+        if meshes is None:
+            log.info("%s: no such folder, the summaries' triangle counts are not checked", folder)
+
+    with stage_run("tables", params={"summaries": str(summaries), **cfg}) as run:
+        tables = make_tables(summaries, out, cfg, meshes_dir=meshes)
         for name, frame in tables.items():
             run.log_metrics({f"{name}_rows": len(frame)})
             for ext in ("csv", "md"):
-                run.log_artifact(args.out / f"{name}.{ext}")
+                run.log_artifact(out / f"{name}.{ext}")
+
+
+def figure_objects(tree: dict) -> list[str]:
+    """The objects ``icrcage figures`` draws by default: ``report.figures.objects``, else every
+    ICR object (``icr.objects``, else the mesh section's)."""
+    from icrcage.config import stage
+    from icrcage.mesh.sources import object_names
+
+    figures = report_cfg(stage(tree, "report")).get("figures") or {}
+    icr = stage(tree, "icr")
+    return list(figures.get("objects") or icr.get("objects") or object_names(stage(tree, "mesh")))
 
 
 def _figures(argv: list[str]) -> None:
+    from icrcage import config as icfg
     from icrcage.report.figures import make_figures
-
-    p = argparse.ArgumentParser(prog="icrcage figures",
-                                description="Figures 8 and 9 (PNG) for one object's ICR output.")
-    p.add_argument("--object", required=True, dest="name", help="object name (used in the file names)")
-    p.add_argument("--mesh", required=True, type=Path, help="the processed mesh PLY the ICR ran on")
-    p.add_argument("--icr", required=True, type=Path,
-                   help="ICR output folder (summary.json, element_q.npz[, regions.npz])")
-    p.add_argument("--out", type=Path, default=Path("results/figures"),
-                   help="output folder for fig8_<object>.png, fig9_<object>.png (default: results/figures)")
-    p.add_argument("overrides", nargs="*", metavar="key=value", help="config overrides")
-    args = p.parse_args(argv)
-    cfg = load_cfg(args.overrides)
     from icrcage.tracking import stage_run
 
-    params = {"object": args.name, "mesh": str(args.mesh), "icr": str(args.icr),
-              **cfg.get("figures", {})}
-    with stage_run("figures", params=params, run_name=f"figures-{args.name}") as run:
-        for path in make_figures(args.name, args.mesh, args.icr, args.out, cfg):
-            run.log_artifact(path)
+    p = _Parser(prog="icrcage figures", usage=argparse.SUPPRESS,
+                description="Figures 8 and 9 (PNG) for each object's ICR output.")
+    p.add_argument("--object", dest="name", default=None, help="alias of object=NAME")
+    p.add_argument("--mesh", type=Path, default=None,
+                   help="the processed mesh PLY the ICR ran on (default mesh.out_dir/NAME.ply)")
+    p.add_argument("--icr", type=Path, default=None,
+                   help="ICR output folder (summary.json, element_q.npz[, regions.npz]; default "
+                        "icr.out_dir/NAME/theta<icr.figure_theta>/<main variant>)")
+    p.add_argument("--out", type=Path, default=None, help="alias of report.figures_dir=DIR")
+    args, own, tree = _parse(p, argv, FIGURES_USAGE, keys=("object",))
+    cfg = report_cfg(icfg.stage(tree, "report"))
+    icr = icfg.stage(tree, "icr")
+    names = ([args.name] if args.name else []) + own.get("object", [])
+    names = names or figure_objects(tree)
+    if len(names) != 1 and (args.mesh or args.icr):
+        raise UserError(f"--mesh/--icr name one object's files, but {len(names)} objects "
+                        f"are drawn ({', '.join(names)}): name one with object=NAME")
+    out = args.out or Path(cfg.get("figures_dir") or "results/figures")
+    meshes = Path(icfg.stage(tree, "mesh").get("out_dir") or "results/meshes")
+    icr_root = Path(icr.get("out_dir") or "results/icr")
+    folder = Path(f"theta{icfg.theta_label(icr['figure_theta'])}", icfg.main_variant(icr))
+    for name in names:
+        mesh = args.mesh or meshes / f"{name}.ply"
+        icr_dir = args.icr or icr_root / name / folder
+        params = {"object": name, "mesh": str(mesh), "icr": str(icr_dir),
+                  **cfg.get("figures", {})}
+        with stage_run("figures", params=params, run_name=f"figures-{name}") as run:
+            for path in make_figures(name, mesh, icr_dir, out, cfg):
+                run.log_artifact(path)
 
 
 def tables_main(argv: Sequence[str] | None = None) -> int:
