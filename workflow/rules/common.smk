@@ -210,8 +210,9 @@ def icr_opening_option():
 
 def tables_overrides():
     """What the tables read: report.* but figures (analogues of the ICR objects only), and the
-    ICR selection (objects resolved, thetas)."""
-    tables = {k: v for k, v in REPORT.items() if k not in ("figures", "analogues")}
+    ICR selection (objects resolved, thetas); not the folders (the rule names its own paths)."""
+    skip = ("figures", "analogues", "tables_dir", "figures_dir")
+    tables = {k: v for k, v in REPORT.items() if k not in skip}
     analogues = {o: REPORT["analogues"][o] for o in ICR_OBJECTS if o in REPORT.get("analogues", {})}
     icr = {"objects": ICR_OBJECTS, "thetas": ICR["thetas"]}
     return (
