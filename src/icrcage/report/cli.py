@@ -67,6 +67,15 @@ def _run(fn, argv: Sequence[str]) -> int:
     return 0
 
 
+def folder(section: dict, key: str, name: str, default: str) -> Path:
+    """The folder ``section[key]`` names (``name``: the dotted key, for the message); a tree
+    without the key (an older config/) gets ``default``."""
+    value = section.get(key, default)
+    if not value or not str(value).strip():
+        raise UserError(f"{name}: no folder given")
+    return Path(str(value))
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line ``error: ...``, rc 2, instead of argparse's usage + exit
         raise UserError(f"{self.prog}: {message}")
@@ -99,14 +108,15 @@ def _tables(argv: list[str]) -> None:
                    help="processed meshes folder (<object>.ply): check the summaries' triangle counts")
     args, _, tree = _parse(p, argv, TABLES_USAGE)
     cfg = report_cfg(stage(tree, "report"))
-    summaries = args.summaries or Path(stage(tree, "icr").get("out_dir") or "results/icr")
-    out = args.out or Path(cfg.get("tables_dir") or "results/tables")
+    summaries = args.summaries or folder(stage(tree, "icr"), "out_dir", "icr.out_dir",
+                                         "results/icr")
+    out = args.out or folder(cfg, "tables_dir", "report.tables_dir", "results/tables")
     meshes = args.meshes
     if meshes is None and args.summaries is None:  # the key=value form: the configured meshes
-        folder = Path(stage(tree, "mesh").get("out_dir") or "results/meshes")
-        meshes = folder if folder.is_dir() else None
-        if meshes is None:
-            log.info("%s: no such folder, the summaries' triangle counts are not checked", folder)
+        meshes = folder(stage(tree, "mesh"), "out_dir", "mesh.out_dir", "results/meshes")
+        if not meshes.is_dir():
+            log.info("%s: no such folder, the summaries' triangle counts are not checked", meshes)
+            meshes = None
 
     with stage_run("tables", params={"summaries": str(summaries), **cfg}) as run:
         tables = make_tables(summaries, out, cfg, meshes_dir=meshes)
@@ -149,13 +159,14 @@ def _figures(argv: list[str]) -> None:
     if len(names) != 1 and (args.mesh or args.icr):
         raise UserError(f"--mesh/--icr name one object's files, but {len(names)} objects "
                         f"are drawn ({', '.join(names)}): name one with object=NAME")
-    out = args.out or Path(cfg.get("figures_dir") or "results/figures")
-    meshes = Path(icfg.stage(tree, "mesh").get("out_dir") or "results/meshes")
-    icr_root = Path(icr.get("out_dir") or "results/icr")
-    folder = Path(f"theta{icfg.theta_label(icr['figure_theta'])}", icfg.main_variant(icr))
+    out = args.out or folder(cfg, "figures_dir", "report.figures_dir", "results/figures")
+    meshes = folder(icfg.stage(tree, "mesh"), "out_dir", "mesh.out_dir",
+                    "results/meshes")
+    icr_root = folder(icr, "out_dir", "icr.out_dir", "results/icr")
+    run_dir = Path(f"theta{icfg.theta_label(icr['figure_theta'])}", icfg.main_variant(icr))
     for name in names:
         mesh = args.mesh or meshes / f"{name}.ply"
-        icr_dir = args.icr or icr_root / name / folder
+        icr_dir = args.icr or icr_root / name / run_dir
         params = {"object": name, "mesh": str(mesh), "icr": str(icr_dir),
                   **cfg.get("figures", {})}
         with stage_run("figures", params=params, run_name=f"figures-{name}") as run:
