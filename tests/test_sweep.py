@@ -31,9 +31,11 @@ def plan(sweep: str, base: str = "experiment=quick", name: str | None = None) ->
     return sweeps.plan(base.split(), sweep, name, config_dir=CONFIG)
 
 
-def snakemake(*args: str, cwd: Path = REPO, timeout: float = 600) -> subprocess.CompletedProcess:
+def snakemake(*args: str, cwd: Path = REPO, timeout: float = 600,
+              env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "snakemake", *args], cwd=cwd,
-                          env=workflow_env(), capture_output=True, text=True, timeout=timeout)
+                          env=workflow_env(**(env or {})), capture_output=True, text=True,
+                          timeout=timeout)
 
 
 def job_counts(output: str) -> dict[str, int]:
@@ -60,8 +62,10 @@ def by_rule(counts: dict[str, int], points: list[sweeps.Point]) -> dict[str, int
     return out
 
 
-def dry_run(overrides: str, sweep: str, *extra: str, cwd: Path = REPO) -> str:
-    res = snakemake("-n", "--config", f"overrides={overrides}", f"sweep={sweep}", *extra, cwd=cwd)
+def dry_run(overrides: str, sweep: str, *extra: str, cwd: Path = REPO,
+            env: dict[str, str] | None = None) -> str:
+    res = snakemake("-n", "--config", f"overrides={overrides}", f"sweep={sweep}", *extra, cwd=cwd,
+                    env=env)
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
     return res.stdout + res.stderr
 
@@ -91,7 +95,7 @@ def test_grid_from_hydra_grammar():
     ("features.theta_deg=10,20,10", "sweep: features.theta_deg: 10 listed twice"),
     ("features.theta_deg=shuffle(10,20)", "sweep: features.theta_deg=shuffle(10,20): glob and shuffle"),
     ("features.theta_deg=20,95", "sweep point theta_deg=95: features.theta_deg"),
-    ("learn.folds=3,1", "sweep point folds=1: learn.folds=1: must be an integer >= 2"),
+    ("learn.folds=3,1", "sweep point folds=1: learn.folds=1: "),  # the schema's own reason
 ])
 def test_bad_sweeps(sweep, message):
     with pytest.raises(UserError) as err:
@@ -184,11 +188,27 @@ def test_features_sweep_simulates_physics_once():
     assert len({p.folders["physics"] for p in points}) == 1
 
 
+def test_points_get_the_profiles_resources():
+    """profiles/slurm's set-resources name rules (icr: runtime 120, learn_predict: 30); a
+    point's copy of a rule (``sweep_<point>_icr``) gets them too, not the defaults (60)."""
+    from icrcage import cluster
+
+    sweep = "learn.train.iterations=10,20"
+    out = dry_run("experiment=quick", sweep, "--profile", "profiles/slurm",
+                  env={cluster.ENV_PARTITION: "local"})
+    points = plan(sweep).points
+    runtimes: dict[str, set[str]] = {}  # base rule -> the runtimes of its copies in the points
+    for m in re.finditer(r"^(?:local)?rule (\w+):\n(?:    .*\n)*?    resources: .*runtime=(\d+)",
+                         out, re.M):
+        runtimes.setdefault(next(iter(by_rule({m[1]: 0}, points))), set()).add(m[2])
+    assert runtimes["icr"] == {"120"} and runtimes["learn_predict"] == {"30"}, runtimes
+    assert runtimes["mesh"] == {"20"} and runtimes["learn_cv"] == {"60"}, runtimes
+
+
 # ---- one run ------------------------------------------------------------------------------
 
 #: learning reduced to its minimum (one structure, two folds, a few iterations, no ablation),
-#: no physics labels (their stage hashes the features section: it would rerun per point), no
-#: survey
+#: no physics labels (their simulations are not seeded), no survey
 MINIMAL_LEARNING = ("experiment=quick learn.structures=[N_t5d] learn.best=N_t5d learn.folds=2 "
                     "learn.train.generations=1 learn.train.population=4 learn.train.iterations=3 "
                     "learn.ablation.enabled=false physics.enabled=false survey.enabled=false")
@@ -255,6 +275,16 @@ def test_feature_sweep_points_and_summary(feature_sweep):
         assert r.data.metrics["table6.N_t5d.loss"] == pytest.approx(row["table6.N_t5d.loss"])
     parent = [r for r in runs if r.data.tags.get("icrcage.stage") == "pipeline"]
     assert len(parent) == 1 and parent[0].info.run_name == "sweep-directions"
+    # every job that ran serves one point (upstream was seeded): its run is under the point's
+    for r in points.values():
+        assert r.data.tags["mlflow.parentRunId"] == parent[0].info.run_id
+        assert r.info.status == "FINISHED"
+    stage_runs = [r for r in c.search_runs([parent[0].info.experiment_id], max_results=1000)
+                  if r.data.tags.get("icrcage.stage") in ("features", "learn")]
+    beneath = {name: {r.data.tags["icrcage.stage"] for r in stage_runs
+                      if r.data.tags.get("mlflow.parentRunId") == run.info.run_id}
+               for name, run in points.items()}
+    assert beneath == {name: {"features", "learn"} for name in points}, beneath
 
 
 @pytest.mark.workflow
@@ -295,3 +325,52 @@ def test_feature_sweep_report_lists_the_summary(feature_sweep):
     page = (work / "results" / "report.html").read_text(errors="replace")
     for name in ("summary.csv", "table6.N_t5d.loss.png", "table6.csv"):
         assert name in page, name
+
+
+# ---- MLflow: a point's stage runs nest under the point's run ------------------------------
+
+
+def test_stage_runs_nest_under_their_points_run(tmp_path, monkeypatch):
+    """The runs the workflow's start opens (icrcage.sweep_tracking), a job of one point, a job
+    two points share, and the summary closing the point runs, in a small SQLite store."""
+    from icrcage import sweep_summary, sweep_tracking, tracking
+
+    monkeypatch.chdir(tmp_path)
+    section = {"enabled": True, "uri": f"sqlite:///{tmp_path / 'mlflow.db'}",
+               "artifacts": str(tmp_path / "mlruns"), "experiment": "sweeps"}
+    for var in (tracking.ENV_URI, tracking.ENV_PARENT, tracking.ENV_ENABLED):
+        monkeypatch.delenv(var, raising=False)
+    p = plan("learn.train.iterations=10,20")
+    parent = tracking.start_parent_run(section, run_name=f"sweep-{p.name}")
+    path = sweep_tracking.start_point_runs(p, parent, section)
+    point_runs = sweep_tracking.read_runs(path)["points"]
+    monkeypatch.setenv(tracking.ENV_PARENT, parent)
+    monkeypatch.setenv(tracking.ENV_SWEEP_RUNS, str(path))
+    second = p.points[1]
+    jobs = {  # a learning job of the second point (its inputs in a shared folder), a mesh job
+        "learn": ["icrcage", "learn", "cv", f"++features.out_dir={second.folders['features']}/features",
+                  f"++learn.out_dir={second.folders['learn']}/learn"],
+        "mesh": ["icrcage", "mesh", f"{second.folders['mesh']}/meshes/banana.ply"],
+    }
+    ids = {}
+    for stage, argv in jobs.items():
+        monkeypatch.setattr(sys, "argv", argv)
+        with tracking.stage_run(stage, tracking=section) as run:
+            ids[stage] = run.run_id
+    c = tracking.client(tracking.normalize_uri(section["uri"]))
+    learn, mesh = (c.get_run(ids[s]).data.tags for s in ("learn", "mesh"))
+    assert learn["mlflow.parentRunId"] == point_runs[second.name]
+    assert mesh["mlflow.parentRunId"] == parent
+    assert mesh["icrcage.sweep.points"] == ",".join(pt.name for pt in p.points)
+    for pt in p.points:
+        run = c.get_run(point_runs[pt.name])
+        assert run.data.tags["mlflow.parentRunId"] == parent and run.info.status == "RUNNING"
+        assert run.data.tags["icrcage.sweep.point"] == pt.name
+        assert run.data.params == pt.values
+    table = pd.DataFrame([{"point": pt.name, **pt.values, "table6.N_t1.loss": 0.1 * k}
+                          for k, pt in enumerate(p.points)])
+    assert sweep_summary.log_points(table, p, section) == [point_runs[pt.name] for pt in p.points]
+    for k, pt in enumerate(p.points):
+        run = c.get_run(point_runs[pt.name])
+        assert run.info.status == "FINISHED"
+        assert run.data.metrics["table6.N_t1.loss"] == pytest.approx(0.1 * k)

@@ -8,8 +8,9 @@ OpenNN loss, and correlation per network / dataset), Table 11 (change per featur
 Spearman ρ against the thesis's), f_pc and D_P of the feature table. It writes
 ``results/sweeps/<name>/summary.{csv,md}``, ``figures/<figure>.png`` (the figure against the first
 swept key, a line per value of the others), ``points/<point>/<stage>`` links to the point's stage
-folders, and one MLflow run per point (tagged with the sweep and its values, the headline figures
-as metrics), so MLflow's compare view lines the points up.
+folders, and the headline figures as metrics of every point's MLflow run (tagged with the sweep
+and its values, its stage runs beneath it: :mod:`icrcage.sweep_tracking`), so MLflow's compare
+view lines the points up.
 """
 
 from __future__ import annotations
@@ -206,19 +207,32 @@ def write_links(plan: sweeps.Sweep, root: Path = Path(".")) -> None:
 
 
 def log_points(table, plan: sweeps.Sweep, tracking_section: Mapping | None) -> list[str]:
-    """One MLflow run per point (nested under the invocation's run when there is one): tags
-    ``icrcage.sweep``, ``icrcage.sweep.point`` and one per swept key; the swept values as
-    params; the headline figures as metrics. Returns the run ids (empty when tracking is off)."""
+    """The headline figures of every point as metrics of its MLflow run. In a workflow the runs
+    are those its start opened under the invocation's run, the point's stage runs nested under
+    them (:mod:`icrcage.sweep_tracking`, ``$ICRCAGE_SWEEP_RUNS``): they are closed here. Without
+    them (``icrcage sweep summary`` by hand) one run per point is opened, with the same tags
+    (``icrcage.sweep``, ``icrcage.sweep.point``, one per swept key) and params (the swept
+    values). Returns the run ids (empty when tracking is off)."""
     from icrcage import tracking
+    from icrcage.sweep_tracking import point_tags, read_runs
 
+    runs = read_runs()
+    opened = runs["points"] if runs and runs.get("sweep") == plan.name else {}
+    c = tracking.client(tracking.settings(tracking_section)["uri"]) if opened else None
     ids = []
     metrics = headline_columns(table, plan)
     for point, (_, row) in zip(plan.points, table.iterrows()):
-        tags = {"icrcage.sweep": plan.name, "icrcage.sweep.point": point.name,
-                **{f"icrcage.sweep.{k}": v for k, v in point.values.items()}}
+        values = {m: row[m] for m in metrics}
+        if point.name in opened:
+            run_id = opened[point.name]
+            tracking.StageRun(c, run_id).log_metrics(values)
+            tracking.end_parent_run(run_id, "FINISHED", tracking_section)
+            ids.append(run_id)
+            continue
         with tracking.stage_run("sweep.point", params=point.values, tracking=tracking_section,
-                                run_name=f"{plan.name}/{point.name}", tags=tags) as run:
-            run.log_metrics({m: row[m] for m in metrics})
+                                run_name=f"{plan.name}/{point.name}",
+                                tags=point_tags(plan, point)) as run:
+            run.log_metrics(values)
             if run.run_id:
                 ids.append(run.run_id)
     return ids

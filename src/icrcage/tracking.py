@@ -18,6 +18,8 @@ Where the run goes:
 * when ``$ICRCAGE_PARENT_RUN_ID`` is set (the Snakefile sets it for its jobs) the stage run is nested
   under that run, in its experiment; otherwise it is a top-level run of experiment
   ``tracking.experiment`` (created with its artifacts under ``tracking.artifacts``);
+  in a config sweep (``$ICRCAGE_SWEEP_RUNS``) a job that one point alone needs nests under that
+  point's run instead (:mod:`icrcage.sweep_tracking`);
 * ``$ICRCAGE_TRACKING=0`` (or ``tracking.enabled: false``) turns tracking off: the run object then
   logs nothing.
 
@@ -50,6 +52,8 @@ from urllib.parse import parse_qsl, urlencode
 ENV_PARENT = "ICRCAGE_PARENT_RUN_ID"
 #: ``0``/``false``/``off`` turns tracking off.
 ENV_ENABLED = "ICRCAGE_TRACKING"
+#: A config sweep's run ids (icrcage.sweep_tracking): a job's run nests under its point's run.
+ENV_SWEEP_RUNS = "ICRCAGE_SWEEP_RUNS"
 #: MLflow's own variable; overrides ``tracking.uri``.
 ENV_URI = "MLFLOW_TRACKING_URI"
 #: Set by Slurm in a job; a stage run inside one is tagged ``slurm.job_id`` with it.
@@ -441,11 +445,16 @@ def stage_run(
         return
     c = client(cfg["uri"])
     parent = os.environ.get(ENV_PARENT) or None
+    sweep_tags: dict[str, str] = {}
+    if os.environ.get(ENV_SWEEP_RUNS):  # a sweep's job: under the run of the point it serves
+        from icrcage.sweep_tracking import job_parent
+
+        parent, sweep_tags = job_parent(parent)
     if parent:
         experiment_id = _retry(c.get_run, parent).info.experiment_id
     else:
         experiment_id = ensure_experiment(c, cfg["experiment"], cfg["artifacts"])
-    all_tags = {"icrcage.stage": stage, **process_tags(),
+    all_tags = {"icrcage.stage": stage, **process_tags(), **sweep_tags,
                 **{k: str(v) for k, v in (tags or {}).items()}}
     if parent:
         all_tags["mlflow.parentRunId"] = parent

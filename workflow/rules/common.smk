@@ -406,7 +406,9 @@ def survey_overrides():
 
 # ---- MLflow: one parent run per invocation, stage runs nested under it ----------------------
 
-PARENT_RUN = {"id": None, "name": None, "tags": {}}  # a sweep (sweep.smk) names and tags it
+# A sweep (sweep_common.smk) names and tags it and opens its points' runs beneath it: each of
+# on_start takes the run id and returns variables for the jobs; children end FAILED on an error.
+PARENT_RUN = {"id": None, "name": None, "tags": {}, "on_start": [], "children": []}
 
 
 onstart:
@@ -429,6 +431,8 @@ onstart:
         if run_id:
             env[tracking.ENV_PARENT] = run_id
             print(f"MLflow parent run {run_id} ({uri.split('?')[0]})")
+            for hook in PARENT_RUN["on_start"]:
+                env.update(hook(run_id))
         else:
             env[tracking.ENV_ENABLED] = "0"
         os.environ.update(env)
@@ -439,4 +443,6 @@ onsuccess:
 
 
 onerror:
+    for child in PARENT_RUN["children"]:
+        tracking.end_parent_run(child, "FAILED", TRACKING)
     tracking.end_parent_run(PARENT_RUN["id"], "FAILED", TRACKING, log_file=log)

@@ -3,12 +3,24 @@
 # rules of points that share a stage folder, check that every rule writes inside them.
 
 from icrcage import sweep as sweeps
+from icrcage import sweep_tracking
 
 SWEEP = (
     checked(sweeps.plan, OVERRIDES, config["sweep"], config.get("sweep_name"), config_dir=CONFIG_DIR)
     if config.get("sweep")
     else None
 )
+
+
+def sweep_profile_resources(plan):
+    """The profile's per-rule threads and resources (set-threads, set-resources: profiles/slurm)
+    for every point's copy of a rule too: Snakemake looks them up by the rule's full name
+    (`<module>_<rule>`), so without this the points' jobs got the default resources only."""
+    settings = workflow.resource_settings
+    for table in (settings._parsed_overwrite_resources, settings._parsed_overwrite_threads):
+        for name, value in list(table.items()):
+            for point in plan.points:
+                table.setdefault(f"{point.module}_{name}", value)
 
 
 def sweep_load_points(plan):
@@ -58,12 +70,21 @@ def sweep_check_paths(plan):
                     )
 
 
+def sweep_point_runs(parent_id):
+    """At the start (main process, the invocation's run open): one MLflow run per point under
+    it; the jobs find their point's run through the runs file (icrcage.sweep_tracking)."""
+    path = sweep_tracking.start_point_runs(SWEEP, parent_id, TRACKING)
+    PARENT_RUN["children"].extend(sweep_tracking.read_runs(path)["points"].values())
+    return {tracking.ENV_SWEEP_RUNS: str(path)}
+
+
 def sweep_targets():
     """What every point's `rule all` asks for."""
     return [f for p in SWEEP.points for f in getattr(rules, f"{p.module}_all").input]
 
 
 if SWEEP is not None:
+    sweep_profile_resources(SWEEP)
     sweep_load_points(SWEEP)
     sweep_order_rules(SWEEP)
     sweep_check_paths(SWEEP)
@@ -73,3 +94,8 @@ if SWEEP is not None:
         "icrcage.sweep.keys": " ".join(a.key for a in SWEEP.axes),
         "icrcage.sweep.points": len(SWEEP.points),
     }
+    PARENT_RUN["on_start"].append(sweep_point_runs)
+    # a Slurm job gets the runs file's name as it gets the parent run's id (common.smk)
+    if workflow.is_main_process:
+        os.environ.setdefault(tracking.ENV_SWEEP_RUNS, "")
+    workflow.register_envvars(tracking.ENV_SWEEP_RUNS)
