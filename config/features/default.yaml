@@ -1,7 +1,8 @@
 # Feature-table stage (thesis §4.2-4.4, Appendix D): `icrcage features [key=value ...]`.
 # Writes <out_dir>/features.parquet (+ datasets.csv/.md), <objects_dir>/<object>.json and the
 # figures fig10_<object>, fig13_linear_mobility, fig14_known_objects, fig15_unknown_objects,
-# fig16_ds_histogram, fig41_ds_grasps, fig_smoothing under <figures_dir>. Mirrors icrcage.grasp2d.stage.DEFAULTS; see docs/grasp2d.md.
+# fig16_ds_histogram, fig41_ds_grasps, fig_smoothing under <figures_dir>. The one place of the
+# section's defaults; icrcage.grasp2d.settings.FeaturesSettings checks it. See docs/grasp2d.md.
 
 # Known objects (Figure 14): config/objects2d/<name>.yaml each.
 known: [circle, square, diamond, hShape, ring, sShape, bottle, driller, glass, hConcave,
@@ -40,6 +41,8 @@ labels:
   files: []                   # user label CSVs object,i,j,label -> column label_<file stem>
   physics: null               # folder of the physics stage's tables -> column label_D_P (null: none;
                               # the workflow sets it when physics.enabled)
+cage_dir: null                # folder of the cage stage's tables -> column f_pc (null: f_pc is NaN;
+                              # the workflow sets it when cage.enabled)
 out_dir: results/features
 objects_dir: results/objects2d
 figures_dir: results/figures

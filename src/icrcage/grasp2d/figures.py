@@ -37,14 +37,14 @@ MOBILITY_COLOURS = {0: (0.10, 0.70, 0.20), 1: (0.98, 0.80, 0.05), 2: (0.90, 0.10
 def figure_names(section: dict, names: list[str]) -> list[str]:
     """File names (no folder) of every figure the section draws for these objects."""
     fig = section["figures"]
-    chosen = fig.get("contacts_objects")
+    chosen = fig["contacts_objects"]
     chosen = names if chosen is None else [n for n in chosen if n in names]
     out = [f"fig10_{n}.png" for n in chosen]
     out += ["fig14_known_objects.png", "fig15_unknown_objects.png"]
     out += ["fig13_linear_mobility.png"]
-    if section["labels"].get("synthetic", True) or section["labels"].get("files"):
+    if section["labels"]["synthetic"] or section["labels"]["files"]:
         out += ["fig16_ds_histogram.png"]
-    if section["labels"].get("synthetic", True):
+    if section["labels"]["synthetic"]:
         out += ["fig41_ds_grasps.png"]
     out += ["fig_smoothing.png"]
     return out
@@ -107,7 +107,7 @@ def mobility_figure(objects: dict, section: dict, path: Path, dpi: int = 100) ->
 
     settings = FeatureSettings.from_section(section)
     n, offset = section["contacts"]["n"], float(section["contacts"]["offset"])
-    entries = [e for e in section["figures"].get("mobility") or [] if e.get("object") in objects]
+    entries = [e for e in section["figures"]["mobility"] if e["object"] in objects]
     plt = pyplot()
     if not entries:
         fig, ax = plt.subplots(figsize=(4, 4))
@@ -119,7 +119,7 @@ def mobility_figure(objects: dict, section: dict, path: Path, dpi: int = 100) ->
     R = unit_directions(settings.directions)
     for ax, e in zip(axes[0], entries):
         obj = objects[e["object"]]
-        turn = float(e.get("rotate_deg") or 0.0)
+        turn = float(e["rotate_deg"])
         v = check_polygon(obj.name, rotate(obj.vertices, turn)) if turn else obj.vertices
         c = contact_points(v, n, offset, name=obj.name)
         a, b = int(e["i"]), int(e["j"])
@@ -189,8 +189,8 @@ def ds_grasps_figure(table, objects: dict, section: dict, path: Path, dpi: int =
         ax.text(0.5, 0.5, "no non-zero D_S grasps", ha="center", va="center")
         ax.axis("off")
         return save_png(fig, path, dpi)
-    rng = np.random.default_rng(int(section["figures"].get("seed", 0)))
-    per = int(section["figures"].get("ds_grasps_per_object", 300))
+    rng = np.random.default_rng(int(section["figures"]["seed"]))
+    per = int(section["figures"]["ds_grasps_per_object"])
     fig, axes = plt.subplots(1, len(names), figsize=(3.4 * len(names), 3.8), squeeze=False)
     for ax, name in zip(axes[0], names):
         rows = scored[scored["object"] == name]
@@ -233,7 +233,7 @@ def smoothing_figure(objects: dict, section: dict, path: Path, dpi: int = 100) -
     from .features import FeatureSettings, compute_features
 
     plt = pyplot()
-    count = int(section["figures"].get("smoothing_objects", 4))
+    count = int(section["figures"]["smoothing_objects"])
     chosen = [o for o in objects.values() if o.kind == "unknown" and "raw_vertices" in o.extra]
     chosen = chosen[:count]
     if not chosen:
@@ -298,7 +298,7 @@ def smoothing_figure(objects: dict, section: dict, path: Path, dpi: int = 100) -
 def draw_all(table, info: dict, section: dict) -> list[Path]:
     """Every figure of :func:`figure_names`; returns the paths written."""
     folder = Path(section["figures_dir"])
-    dpi = int(section["figures"].get("dpi", 100))
+    dpi = int(section["figures"]["dpi"])
     objects = {o.name: o for o in info["objects"]}
     names = figure_names(section, list(objects))
     out = []

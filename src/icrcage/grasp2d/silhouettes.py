@@ -46,19 +46,18 @@ _WARNED: set[str] = set()
 
 IMAGE_SUFFIXES = (".png", ".gif", ".bmp", ".jpg", ".jpeg", ".tif", ".tiff", ".pbm", ".pgm", ".ppm")
 
-DEFAULT_SILHOUETTES = {
-    "skimage": ["horse"],
-    "folders": [],
-    "threshold": 0.5,
-    "size": 40.0,
-    "smoothing": {"enabled": True, "resample_px": 1.0, "sigma_px": 2.0, "simplify_px": 0.25},
-    "max_side": 2048,
-    "max_pixels": 400_000_000,
-}
+def with_defaults(cfg: dict | None) -> dict:
+    """``cfg`` (a partial ``features.silhouettes``) over the section's defaults of
+    config/features/default.yaml, nested mappings merged key by key."""
+    from icrcage.config import merge_defaults, section_defaults
+
+    return merge_defaults(section_defaults("features")["silhouettes"], cfg)
 
 
 def _limit(cfg: dict, key: str) -> int:
-    value = cfg.get(key, DEFAULT_SILHOUETTES[key])
+    """``max_side`` or ``max_pixels`` of a merged ``cfg``, checked (also by the section's schema,
+    :class:`~icrcage.grasp2d.settings.Silhouettes`; an image read on its own comes here)."""
+    value = cfg[key]
     if isinstance(value, bool) or not isinstance(value, int) or value < 16:
         raise UserError(f"features.silhouettes.{key}={value!r}: expected an integer >= 16")
     return value
@@ -118,16 +117,17 @@ def read_image(path: Path, max_side: int | None = None,
 
     An image of more than ``max_pixels`` pixels (from its header) is refused before it is
     decoded; one with a side longer than ``max_side`` is downscaled right after decoding (one
-    byte per pixel), before anything else holds a copy. None: the defaults of
-    :data:`DEFAULT_SILHOUETTES`.
+    byte per pixel), before anything else holds a copy. None: the value of
+    config/features/default.yaml.
     """
     import cv2
 
     path = Path(path)
     if not path.is_file():
         raise UserError(f"{path}: no such image file")
-    limits = {"max_side": max_side, "max_pixels": max_pixels}
-    limits = {k: _limit({k: v} if v is not None else {}, k) for k, v in limits.items()}
+    given = {k: v for k, v in (("max_side", max_side), ("max_pixels", max_pixels)) if v is not None}
+    merged = with_defaults(given)
+    limits = {k: _limit(merged, k) for k in ("max_side", "max_pixels")}
     size = image_size(path)
     if size is not None and size[0] * size[1] > limits["max_pixels"]:
         raise UserError(f"{path}: {size[0]} x {size[1]} pixels, more than "
@@ -265,8 +265,8 @@ def silhouette_object(name: str, image: np.ndarray, cfg: dict | None = None,
     source : str
       Where the image came from (recorded, and named in errors).
     """
-    cfg = {**DEFAULT_SILHOUETTES, **(cfg or {})}
-    smoothing = {**DEFAULT_SILHOUETTES["smoothing"], **(cfg.get("smoothing") or {})}
+    cfg = with_defaults(cfg)
+    smoothing = cfg["smoothing"]
     label = f"{name} ({source})" if source else name
     shape = [int(x) for x in np.asarray(image).shape[:2]]
     image = downscale(label, np.asarray(image), _limit(cfg, "max_side"))
@@ -338,7 +338,7 @@ def silhouette_sources(cfg: dict | None) -> list[tuple[str, str, object]]:
     sources : list of (name, source, loader)
       ``loader()`` returns the image array.
     """
-    cfg = {**DEFAULT_SILHOUETTES, **(cfg or {})}
+    cfg = with_defaults(cfg)
     _limit(cfg, "max_side"), _limit(cfg, "max_pixels")  # a bad value: one line, up front
     out: list[tuple[str, str, object]] = []
     for item in cfg.get("skimage") or []:
@@ -392,6 +392,6 @@ def _file_loader(path: Path, cfg: dict):
 
 def load_silhouettes(cfg: dict | None) -> list[Object2D]:
     """Every unknown object of ``features.silhouettes``, in config order."""
-    cfg = {**DEFAULT_SILHOUETTES, **(cfg or {})}
+    cfg = with_defaults(cfg)
     return [silhouette_object(name, loader(), cfg, source)
             for name, source, loader in silhouette_sources(cfg)]

@@ -31,65 +31,12 @@ from icrcage.errors import UserError
 from .contacts import Contacts, contact_points, grasp_pairs
 from .features import FEATURES, FeatureSettings, compute_features
 from .labels import SYNTHETIC, THESIS_DS, ds_report, label_column, read_label_files, synthetic_labels
-from .objects import KNOWN_OBJECTS, Object2D, load_known
+from .objects import Object2D, load_known
+from .settings import PHYSICS_DATASET, check_section, merged
 
 log = logging.getLogger("icrcage.grasp2d")
 
 POSITION_COLUMNS = ("pa_x", "pa_y", "na_x", "na_y", "pb_x", "pb_y", "nb_x", "nb_y")
-
-#: The section's defaults (config/features/default.yaml mirrors them).
-DEFAULTS: dict = {
-    "known": list(KNOWN_OBJECTS),
-    "silhouettes": {
-        "skimage": ["horse"],
-        "folders": [{"path": "data/mpeg7", "required": True, "files": [
-            "bird-1.gif", "bottle-01.gif", "cup-1.gif", "fish-1.gif", "guitar-1.gif",
-            "hammer-1.gif", "jar-1.gif", "key-1.gif", "spoon-1.gif", "teddy-01.gif"]}],
-        "threshold": 0.5,
-        "size": 40.0,
-        "smoothing": {"enabled": True, "resample_px": 1.0, "sigma_px": 2.0, "simplify_px": 0.25},
-        "max_side": 2048,
-        "max_pixels": 400_000_000,
-    },
-    "contacts": {"n": 100, "offset": 0.5},
-    "theta_deg": 20.0,
-    "directions": 16,
-    "curvature_radius": 0.2,
-    "icr_radius": 5,
-    "bbox": "oriented",
-    "threads": 1,
-    "max_opening": None,
-    # physics: the physics stage's tables (<physics>/<object>.parquet, column label) -> label_D_P;
-    # None: no D_P. The workflow sets it when the physics stage is enabled.
-    "labels": {"synthetic": True, "files": [], "physics": None},
-    # The partial-cage stage's tables (<cage_dir>/<object>.parquet, column score) -> f_pc;
-    # None: f_pc is NaN. The workflow sets it when the cage stage is enabled.
-    "cage_dir": None,
-    "out_dir": "results/features",
-    "objects_dir": "results/objects2d",
-    "figures_dir": "results/figures",
-    "figures": {
-        "enabled": True,
-        "dpi": 100,
-        "contacts_objects": None,
-        "mobility": [
-            {"object": "square", "i": 12, "j": 62, "rotate_deg": 0.0},
-            {"object": "square", "i": 12, "j": 62, "rotate_deg": 10.0},
-            {"object": "hConcaveSmall", "i": 36, "j": 86, "rotate_deg": 0.0},
-        ],
-        "ds_grasps_per_object": 300,
-        "smoothing_objects": 4,
-        "seed": 0,
-    },
-}
-
-
-def merged(section: dict | None) -> dict:
-    """``section`` over :data:`DEFAULTS` (nested mappings merged key by key)."""
-    from icrcage.config import merge_defaults
-
-    return merge_defaults(DEFAULTS, section)
-
 
 def settings_of(section: dict) -> FeatureSettings:
     """The feature parameters of a (merged) section, checked."""
@@ -97,13 +44,9 @@ def settings_of(section: dict) -> FeatureSettings:
 
 
 def _contact_settings(section: dict) -> tuple[int, float]:
+    """Contacts per object and the first one's offset of a checked section."""
     c = section["contacts"]
-    n, offset = c["n"], c["offset"]
-    if not isinstance(n, int) or isinstance(n, bool) or n < 3:
-        raise UserError(f"features.contacts.n={n!r}: must be an integer >= 3")
-    if not isinstance(offset, (int, float)) or not 0 <= offset < 1:
-        raise UserError(f"features.contacts.offset={offset!r}: must lie in [0, 1)")
-    return n, float(offset)
+    return c["n"], float(c["offset"])
 
 
 # --------------------------------------------------------------------------------------------
@@ -156,7 +99,7 @@ def build_table(section: dict | None = None, objects: list[Object2D] | None = No
     Parameters
     ----------
     section : dict
-      The ``features`` config section (merged over :data:`DEFAULTS`).
+      The ``features`` config section (merged over config/features/default.yaml).
     objects : list of Object2D, optional
       Use these objects instead of loading them from the section.
     progress : bool
@@ -171,7 +114,7 @@ def build_table(section: dict | None = None, objects: list[Object2D] | None = No
     """
     import pandas as pd
 
-    section = merged(section)
+    section = check_section(section)
     settings = settings_of(section)
     n, offset = _contact_settings(section)
     t0 = time.perf_counter()
@@ -183,7 +126,7 @@ def build_table(section: dict | None = None, objects: list[Object2D] | None = No
     contacts: dict[str, Contacts] = {}
     parts = []
     ds_counts = {}
-    use_ds = bool(section["labels"].get("synthetic", True))
+    use_ds = bool(section["labels"]["synthetic"])
     ds_col = []
     for k, obj in enumerate(objects, 1):
         t1 = time.perf_counter()
@@ -216,19 +159,17 @@ def build_table(section: dict | None = None, objects: list[Object2D] | None = No
         columns[f"label_{SYNTHETIC}"] = np.concatenate(ds_col)
         datasets[SYNTHETIC] = int(np.isfinite(columns[f"label_{SYNTHETIC}"]).sum())
     blocks = {obj.name: (k * m, n) for k, obj in enumerate(objects)}
-    if section["labels"].get("physics"):
-        from icrcage.physics.settings import DATASET as PHYSICS
-
-        columns[f"label_{PHYSICS}"] = partial_cage_column(
+    if section["labels"]["physics"]:
+        columns[f"label_{PHYSICS_DATASET}"] = partial_cage_column(
             section["labels"]["physics"], objects, blocks, i, j, rows, column="label",
             what="physics label table")
-        datasets[PHYSICS] = int(np.isfinite(columns[f"label_{PHYSICS}"]).sum())
-    files = read_label_files(section["labels"].get("files") or [],
+        datasets[PHYSICS_DATASET] = int(np.isfinite(columns[f"label_{PHYSICS_DATASET}"]).sum())
+    files = read_label_files(section["labels"]["files"],
                              {obj.name: n for obj in objects})
     for name, labels in files.items():
         columns[f"label_{name}"] = label_column(labels, blocks, rows)
         datasets[name] = len(labels)
-    f_pc = partial_cage_column(section.get("cage_dir"), objects, blocks, i, j, rows)
+    f_pc = partial_cage_column(section["cage_dir"], objects, blocks, i, j, rows)
     table = pd.DataFrame(columns)
     table.insert(table.columns.get_loc(FEATURES[-1]) + 1, "f_pc", f_pc)  # beside the features
     for col in ("object", "kind"):
@@ -370,7 +311,7 @@ def figure_files(section: dict | None, names: list[str] | None = None) -> list[s
     from .figures import figure_names
 
     section = merged(section)
-    if not section["figures"].get("enabled", True):
+    if not section["figures"]["enabled"]:
         return []
     names = object_names(section) if names is None else names
     folder = Path(section["figures_dir"])
@@ -388,41 +329,12 @@ def input_files(section: dict | None) -> list[str]:
     out = [str(folder / f"{name}.yaml") for name in section["known"] or []]
     out += [src for _, src, _ in silhouette_sources(section["silhouettes"])
             if not src.startswith("skimage.data.")]
-    labels = [str(p) for p in section["labels"].get("files") or []]
+    labels = [str(p) for p in section["labels"]["files"]]
     missing = [p for p in labels if not Path(p).is_file()]
     if missing:
         # the user's survey files: nothing in the workflow makes them, so say so up front
         raise UserError(f"features.labels.files: {', '.join(missing)}: no such file")
     return out + labels
-
-
-def check_section(section: dict) -> None:
-    """Raise UserError (one line) for an impossible value of the features section.
-
-    Every key is checked on its own, as :func:`icrcage.config.validate` does for the other
-    sections; objects, images and label files are checked when the stage reads them.
-    """
-    section = merged(section)
-    settings_of(section)
-    _contact_settings(section)
-    known = section["known"]
-    if not isinstance(known, (list, tuple)) or not all(isinstance(k, str) for k in known):
-        raise UserError(f"features.known={known!r}: expected a list of object names")
-    files = section["labels"].get("files")
-    if not isinstance(files, (list, tuple)) or not all(isinstance(f, str) for f in files):
-        raise UserError(f"features.labels.files={files!r}: expected a list of CSV paths")
-    physics = section["labels"].get("physics")
-    if physics is not None and not isinstance(physics, str):
-        raise UserError(f"features.labels.physics={physics!r}: expected null or a folder of "
-                        "<object>.parquet physics label tables")
-    cage_dir = section.get("cage_dir")
-    if cage_dir is not None and not isinstance(cage_dir, str):
-        raise UserError(f"features.cage_dir={cage_dir!r}: expected null or a folder of "
-                        "<object>.parquet partial-cage tables")
-    folders = section["silhouettes"].get("folders")
-    if not isinstance(folders, (list, tuple)):
-        raise UserError(f"features.silhouettes.folders={folders!r}: expected a list of "
-                        "{path, first, files, required}")
 
 
 def output_files(section: dict | None) -> dict[str, list[str]]:
@@ -454,9 +366,8 @@ def run_stage(section: dict | None = None, tracking: dict | None = None,
     from icrcage.outputs import atomic_write, output_set
     from icrcage.tracking import stage_run
 
-    section = merged(section)
     # Impossible values fail before an MLflow run is opened.
-    check_section(section)
+    section = check_section(section)
     with stage_run("features", params=params or section, tracking=tracking) as run:
         table, info = build_table(section)
         out = Path(section["out_dir"])
@@ -468,7 +379,7 @@ def run_stage(section: dict | None = None, tracking: dict | None = None,
                 text = json.dumps(object_json(obj, info["contacts"][obj.name]), indent=1)
                 atomic_write(objects_dir / f"{obj.name}.json", text + "\n")
             figures = []
-            if section["figures"].get("enabled", True):
+            if section["figures"]["enabled"]:
                 from .figures import draw_all
 
                 t = time.perf_counter()
