@@ -18,7 +18,7 @@ import shapely
 from icrcage import config
 from icrcage.cage.model import CageObject, Formation, grasp_fingers, interpolate
 from icrcage.cage.physics import PhysicsSettings, _rigid_body, convex_pieces, simulate
-from icrcage.cage.settings import DEFAULTS
+from icrcage.cage.settings import merged
 from icrcage.cage.sources import load_object
 from icrcage.grasp2d.contacts import contact_points
 from icrcage.grasp2d.objects import KNOWN_OBJECTS
@@ -133,7 +133,7 @@ def test_skipped_edges_change_no_motion_on_a_silhouette():
 
 
 def test_thickness_floor_lifts_only_the_silhouettes_tips():
-    floor = DEFAULTS["thickness_floor"]
+    floor = merged({})["thickness_floor"]
     for name in KNOWN_OBJECTS:
         o = load_object(name, {"known": [name]})
         obj = CageObject.from_vertices(name, o.vertices, 0.5, floor)

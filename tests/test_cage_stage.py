@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from icrcage import tracking
-from icrcage.cage.settings import DEFAULTS, check_section, output_files
+from icrcage.cage.settings import CageSettings, check_section, merged, output_files
 from icrcage.errors import UserError
 
 REPO = Path(__file__).resolve().parents[1]
@@ -23,22 +23,28 @@ def _cage(*args, cwd):
                           capture_output=True, text=True, timeout=600)
 
 
-def test_config_file_mirrors_the_defaults():
+def test_the_config_file_is_the_defaults():
+    """config/cage/default.yaml is the one place of the defaults: what merged() fills in, valid."""
     import yaml
 
     data = yaml.safe_load((REPO / "config" / "cage" / "default.yaml").read_text())
-    assert data == DEFAULTS
+    assert merged({}) == data
+    CageSettings.check(data, "cage")
 
 
 @pytest.mark.parametrize("override,message", [
-    ("cage.planning.planner=SBL", "cage.planning.planner='SBL': unknown planner (choose from: "
-                                  "RRT, RRTConnect, PRM)"),
-    ("cage.planning.queries=0", "cage.planning.queries=0: must be an integer >= 1"),
-    ("cage.physics.trials=-2", "cage.physics.trials=-2: must be an integer >= 1"),
+    ("cage.planning.planner=SBL", "cage.planning.planner='SBL': input should be 'RRT', "
+                                  "'RRTConnect' or 'PRM'"),
+    ("cage.planning.queries=0", "cage.planning.queries=0: input should be greater than or equal "
+                                "to 1"),
+    ("cage.physics.trials=-2", "cage.physics.trials=-2: input should be greater than or equal "
+                               "to 1"),
     ("cage.fingers.clearance=0", "cage.fingers.clearance=0: must be > 0"),
-    ("cage.fingers.radius=-1", "cage.fingers.radius=-1: must be a number >= 0"),
-    ("cage.resolution_fraction=2", "cage.resolution_fraction=2: must be <= 1.0"),
-    ("++cage.score.weights.speed=1", "cage.score.weights: unknown component(s) ['speed']"),
+    ("cage.fingers.radius=-1", "cage.fingers.radius=-1: input should be greater than or equal "
+                               "to 0"),
+    ("cage.resolution_fraction=2", "cage.resolution_fraction=2: input should be less than or "
+                                   "equal to 1"),
+    ("++cage.score.weights.speed=1", "cage.score.weights.speed: unknown key"),
     ("cage.physics.bias=[1]", "cage.physics.bias=[1]: expected [ax, ay]"),
 ])
 def test_bad_values_stop_in_one_line(tmp_path, monkeypatch, capsys, override, message):
@@ -55,7 +61,7 @@ def test_bad_value_through_the_command_line(tmp_path):
     res = _cage("object=square", "cage.planning.budget=0", cwd=tmp_path)
     assert res.returncode == 2
     assert res.stderr.strip().splitlines() == [
-        "error: cage.planning.budget=0: must be an integer >= 1"]
+        "error: cage.planning.budget=0: input should be greater than or equal to 1"]
 
 
 def test_unknown_object_is_one_line(tmp_path):
@@ -67,7 +73,7 @@ def test_unknown_object_is_one_line(tmp_path):
 
 
 def test_weights_summing_to_zero_are_refused():
-    zero = {k: 0 for k in DEFAULTS["score"]["weights"]}
+    zero = {k: 0 for k in merged({})["score"]["weights"]}
     with pytest.raises(UserError, match="weights sum to 0"):
         check_section({"score": {"weights": zero}})
 

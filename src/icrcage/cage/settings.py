@@ -1,20 +1,38 @@
-"""The ``cage`` config section: its defaults and its checks (cheap: no numba, OMPL or pymunk).
+"""The ``cage`` config section: its schema, its checks and the defaults a partial section is
+merged over (cheap: pydantic and the standard library; no numba, OMPL or pymunk).
 
-:func:`check_section` raises :class:`~icrcage.errors.UserError` with one line naming the key and
-the reason; :func:`icrcage.config.validate` calls it for every composed tree.
+:class:`CageSettings` gives every key of ``config/cage/default.yaml`` its type and range;
+:func:`check_section` raises :class:`~icrcage.errors.UserError` with one line naming the key
+(``cage.planning.budget=0: ...``). The defaults are the YAML's (:func:`merged`), never a copy in
+Python. :mod:`icrcage.schemas` lists the schema; the Snakefile checks every tree with it.
 """
 
 from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Annotated, Literal, get_args
+
+from pydantic import Field, field_validator, model_validator
 
 from icrcage.errors import UserError
+from icrcage.schema import Section
 
-from .score import check_weights
+#: a planner the stage can run; the thesis used PRM, SBL and RRT (SBL is not in the bindings)
+Planner = Literal["RRT", "RRTConnect", "PRM"]
+#: Planners the stage can run.
+PLANNERS = get_args(Planner)
 
-#: Planners the stage can run; the thesis used PRM, SBL and RRT (SBL is not in the bindings).
-PLANNERS = ("RRT", "RRTConnect", "PRM")
+PositiveInt = Annotated[int, Field(ge=1)]
+Count = Annotated[int, Field(ge=0)]
+Number = Annotated[float, Field(allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+Fraction = Annotated[float, Field(ge=0.0, le=1.0)]
+
+#: why a clearance of 0 is refused
+CLEARANCE_REASON = ("must be > 0 (fingers with no clearance touch the object at s0, neither "
+                    "valid nor invalid)")
 
 
 def check_fingers(radius, clearance, key: str = "cage.fingers") -> tuple[float, float]:
@@ -24,112 +42,122 @@ def check_fingers(radius, clearance, key: str = "cage.fingers") -> tuple[float, 
                 or value < 0:
             raise UserError(f"{key}.{name}={value!r}: must be a number >= 0")
     if not clearance > 0:
-        raise UserError(f"{key}.clearance={clearance!r}: must be > 0 (fingers with no clearance "
-                        "touch the object at s0, neither valid nor invalid)")
+        raise UserError(f"{key}.clearance={clearance!r}: {CLEARANCE_REASON}")
     return float(radius), float(clearance)
 
 
-#: The section's defaults (config/cage/default.yaml mirrors them).
-DEFAULTS: dict = {
-    "enabled": True,
-    "objects": None,
-    "grasps": None,
-    "seed": 0,
-    "fingers": {"radius": 0.0, "clearance": 0.5},
-    "resolution_fraction": 0.5,
-    "thickness_floor": 0.05,
-    "planning": {
-        "planner": "RRT", "queries": 4, "budget": 300, "goal_bias": 0.05, "range": None,
-        "shortcut": True, "prm_neighbours": 10, "prm_goal_samples": 4,
-    },
-    "physics": {
-        "trials": 8, "max_steps": 400, "dt": 0.02, "kick_every": 10, "kick_speed": 0.5,
-        "damping": 0.9, "bias": [0.0, 0.0], "friction": 0.5, "elasticity": 0.2,
-        "point_radius": 0.02, "decomposition_tolerance": 0.01,
-    },
-    "score": {"weights": {"plan": 0.3, "length": 0.1, "turning": 0.1, "hold": 0.3, "time": 0.2}},
-    "out_dir": "results/cage",
-    "figures_dir": "results/figures",
-    "figures": {"enabled": True, "dpi": 100, "paths": 3},
-    "progress_every": 500,
-}
+class Fingers(Section):
+    """``cage.fingers``: finger discs (0: points) backed off along the contact normals."""
+
+    radius: NonNegative
+    clearance: NonNegative
+
+    @field_validator("clearance")
+    @classmethod
+    def _clearance(cls, value: float) -> float:
+        if not value > 0:
+            raise ValueError(CLEARANCE_REASON)
+        return value
+
+
+class Planning(Section):
+    """``cage.planning``: OMPL's planner, queries per grasp and its budget."""
+
+    planner: Planner
+    queries: PositiveInt
+    budget: PositiveInt
+    goal_bias: Fraction | None
+    range: Positive | None
+    shortcut: bool
+    prm_neighbours: PositiveInt
+    prm_goal_samples: Count
+
+
+class CagePhysics(Section):
+    """``cage.physics``: the pymunk trials of the hold and time components."""
+
+    trials: PositiveInt
+    max_steps: PositiveInt
+    dt: Positive
+    kick_every: PositiveInt
+    kick_speed: NonNegative
+    damping: Annotated[float, Field(gt=0.0, le=1.0)]
+    bias: list[Number]
+    friction: NonNegative
+    elasticity: NonNegative
+    point_radius: Positive
+    decomposition_tolerance: Positive
+
+    @field_validator("bias")
+    @classmethod
+    def _bias(cls, value: list[float]) -> list[float]:
+        if len(value) != 2:
+            raise ValueError("expected [ax, ay] (object radii per unit time squared)")
+        return value
+
+
+class Weights(Section):
+    """``cage.score.weights``: one weight >= 0 per score component (:data:`.score.COMPONENTS`)."""
+
+    plan: NonNegative
+    length: NonNegative
+    turning: NonNegative
+    hold: NonNegative
+    time: NonNegative
+
+    @model_validator(mode="after")
+    def _not_all_zero(self) -> Weights:
+        if sum(self.model_dump().values()) <= 0:
+            raise ValueError("the weights sum to 0")
+        return self
+
+
+class Score(Section):
+    """``cage.score``."""
+
+    weights: Weights
+
+
+class CageFigures(Section):
+    """``cage.figures``: Figures 2 and 3 per object."""
+
+    enabled: bool
+    dpi: PositiveInt
+    paths: Count
+
+
+class CageSettings(Section):
+    """The ``cage`` section (thesis §3.1, its reference [51]): which objects and grasps, the
+    fingers, OMPL's queries, pymunk's trials, the score's weights, outputs and figures."""
+
+    enabled: bool
+    objects: list[str] | None
+    grasps: PositiveInt | None
+    seed: Count
+    fingers: Fingers
+    resolution_fraction: Annotated[float, Field(gt=0.0, le=1.0)]
+    thickness_floor: Fraction
+    planning: Planning
+    physics: CagePhysics
+    score: Score
+    out_dir: str
+    figures_dir: str
+    figures: CageFigures
+    progress_every: PositiveInt
 
 
 def merged(section: dict | None) -> dict:
-    """``section`` over :data:`DEFAULTS` (nested mappings merged key by key)."""
-    from icrcage.config import merge_defaults
+    """``section`` over the YAML's defaults (config/cage/default.yaml; nested mappings merged key
+    by key): the section the stage's Python API works on when a caller gives only some keys."""
+    from icrcage.config import merge_defaults, section_defaults
 
-    return merge_defaults(DEFAULTS, section)
-
-
-def _int(value, key: str, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise UserError(f"cage.{key}={value!r}: must be an integer >= {low}")
-    return value
+    return merge_defaults(section_defaults("cage"), section)
 
 
-def _number(value, key: str, low: float | None = None, high: float | None = None,
-            open_low: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise UserError(f"cage.{key}={value!r}: must be a number")
-    if low is not None and (value < low or (open_low and value <= low)):
-        raise UserError(f"cage.{key}={value!r}: must be {'>' if open_low else '>='} {low}")
-    if high is not None and value > high:
-        raise UserError(f"cage.{key}={value!r}: must be <= {high}")
-    return float(value)
-
-
-def check_section(section: dict) -> dict:
-    """Raise UserError (one line) for an impossible value; returns the merged section."""
+def check_section(section: dict | None) -> dict:
+    """The merged section, unchanged; UserError (one line naming the key) for an impossible value."""
     s = merged(section)
-    unknown = sorted(set(s) - set(DEFAULTS))
-    if unknown:
-        raise UserError(f"cage: unknown key(s) {unknown}")
-    objects = s["objects"]
-    if objects is not None and (not isinstance(objects, (list, tuple))
-                                or not all(isinstance(o, str) for o in objects)):
-        raise UserError(f"cage.objects={objects!r}: expected null (the known objects of the "
-                        "feature table) or a list of names")
-    if s["grasps"] is not None:
-        _int(s["grasps"], "grasps", 1)
-    _int(s["seed"], "seed", 0)
-    check_fingers(s["fingers"]["radius"], s["fingers"]["clearance"])
-    _number(s["resolution_fraction"], "resolution_fraction", 0.0, 1.0, open_low=True)
-    _number(s["thickness_floor"], "thickness_floor", 0.0, 1.0)
-    p = s["planning"]
-    if p["planner"] not in PLANNERS:
-        raise UserError(f"cage.planning.planner={p['planner']!r}: unknown planner (choose from: "
-                        f"{', '.join(PLANNERS)})")
-    _int(p["queries"], "planning.queries", 1)
-    _int(p["budget"], "planning.budget", 1)
-    if p["goal_bias"] is not None:
-        _number(p["goal_bias"], "planning.goal_bias", 0.0, 1.0)
-    if p["range"] is not None:
-        _number(p["range"], "planning.range", 0.0, open_low=True)
-    if not isinstance(p["shortcut"], bool):
-        raise UserError(f"cage.planning.shortcut={p['shortcut']!r}: must be true or false")
-    _int(p["prm_neighbours"], "planning.prm_neighbours", 1)
-    _int(p["prm_goal_samples"], "planning.prm_goal_samples", 0)
-    ph = s["physics"]
-    _int(ph["trials"], "physics.trials", 1)
-    _int(ph["max_steps"], "physics.max_steps", 1)
-    _int(ph["kick_every"], "physics.kick_every", 1)
-    _number(ph["dt"], "physics.dt", 0.0, open_low=True)
-    _number(ph["kick_speed"], "physics.kick_speed", 0.0)
-    _number(ph["damping"], "physics.damping", 0.0, 1.0, open_low=True)
-    for key in ("friction", "elasticity"):
-        _number(ph[key], f"physics.{key}", 0.0)
-    _number(ph["point_radius"], "physics.point_radius", 0.0, open_low=True)
-    _number(ph["decomposition_tolerance"], "physics.decomposition_tolerance", 0.0, open_low=True)
-    bias = ph["bias"]
-    if not isinstance(bias, (list, tuple)) or len(bias) != 2:
-        raise UserError(f"cage.physics.bias={bias!r}: expected [ax, ay] (object radii per unit "
-                        "time squared)")
-    for b in bias:
-        _number(b, "physics.bias")
-    check_weights(s["score"]["weights"])
-    _int(s["figures"]["paths"], "figures.paths", 0)
-    _int(s["progress_every"], "progress_every", 1)
+    CageSettings.check(s, "cage")
     return s
 
 

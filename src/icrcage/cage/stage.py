@@ -29,7 +29,7 @@ from .model import CageObject, Formation, grasp_fingers, turning
 from .physics import PhysicsSettings, convex_pieces, simulate
 from .planning import escape_queries
 from .settings import (  # noqa: F401 - re-exported
-    DEFAULTS, check_fingers, check_section, merged, object_names, output_files)
+    check_fingers, check_section, merged, object_names, output_files)
 
 log = logging.getLogger("icrcage.cage")
 
