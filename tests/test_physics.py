@@ -144,15 +144,19 @@ def test_labels_are_deterministic_and_do_not_depend_on_the_job():
         assert alone.iloc[0].equals(a.iloc[k]), (alone, a.iloc[k])
 
 
-def test_defaults_mirror_the_config_file():
+def test_the_config_file_is_the_defaults():
+    """config/physics/default.yaml is the one place of the defaults: what merged() fills in,
+    valid."""
     from pathlib import Path
 
     import yaml
 
-    from icrcage.physics.settings import DEFAULTS
+    from icrcage.physics.settings import PhysicsSettings, merged
 
     path = Path(__file__).resolve().parents[1] / "config" / "physics" / "default.yaml"
-    assert yaml.safe_load(path.read_text()) == DEFAULTS
+    data = yaml.safe_load(path.read_text())
+    assert merged({}) == data
+    PhysicsSettings.check(data, "physics")
 
 
 def test_labels_are_the_same_in_a_fresh_process(tmp_path):
@@ -176,10 +180,10 @@ def test_labels_are_the_same_in_a_fresh_process(tmp_path):
 
 
 @pytest.mark.parametrize("key,value,message", [
-    ("noise", -0.1, "physics.noise=-0.1: must be >= 0.0"),
-    ("trials", 0, "physics.trials=0: must be an integer >= 1"),
-    ("force", 0.0, "physics.force=0.0: must be > 0.0"),
-    ("density", -1, "physics.density=-1: must be > 0.0"),
+    ("noise", -0.1, "physics.noise=-0.1: input should be greater than or equal to 0"),
+    ("trials", 0, "physics.trials=0: input should be greater than or equal to 1"),
+    ("force", 0.0, "physics.force=0.0: input should be greater than 0"),
+    ("density", -1, "physics.density=-1: input should be greater than 0"),
 ])
 def test_impossible_values_are_one_line_errors(key, value, message):
     with pytest.raises(UserError) as exc:
@@ -201,7 +205,7 @@ def test_cli_bad_value_is_one_line_before_any_output(tmp_path):
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 2
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
-    assert lines == ["error: physics.force=-1: must be > 0.0"], res.stderr
+    assert lines == ["error: physics.force=-1: input should be greater than 0"], res.stderr
     assert not out.exists()
 
 
@@ -213,10 +217,10 @@ def workflow_copy(tmp_path_factory):
 
 
 @pytest.mark.parametrize("override,message", [
-    ("physics.noise=-0.1", "physics.noise=-0.1: must be >= 0.0"),
-    ("physics.trials=0", "physics.trials=0: must be an integer >= 1"),
-    ("physics.force=0", "physics.force=0: must be > 0.0"),
-    ("physics.density=0", "physics.density=0: must be > 0.0"),
+    ("physics.noise=-0.1", "physics.noise=-0.1: input should be greater than or equal to 0"),
+    ("physics.trials=0", "physics.trials=0: input should be greater than or equal to 1"),
+    ("physics.force=0", "physics.force=0: input should be greater than 0"),
+    ("physics.density=0", "physics.density=0: input should be greater than 0"),
 ])
 def test_snakemake_stops_before_any_job(workflow_copy, override, message):
     from conftest import workflow_env

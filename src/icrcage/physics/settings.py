@@ -1,117 +1,116 @@
-"""The ``physics`` config section: its defaults, its checks and the simulation's own units.
+"""The ``physics`` config section: its schema, its checks and the simulation's own units.
 
+:class:`PhysicsSettings` gives every key of ``config/physics/default.yaml`` its type and range;
 :func:`check_section` raises :class:`~icrcage.errors.UserError` with one line naming the key and
-the reason (cheap: no pymunk imported); :func:`icrcage.config.validate` calls it for every
-composed tree, so ``snakemake`` stops before any job starts. :func:`model_settings` converts the
-section (SI units, fractions of the object's radius) to the simulation's units (mm, g, ms, N).
+the reason (cheap: pydantic and the standard library, no pymunk); :mod:`icrcage.schemas` lists the
+schema, so ``snakemake`` stops before any job starts. The defaults are the YAML's
+(:func:`merged`), never a copy in Python. :func:`model_settings` converts the section (SI units,
+fractions of the object's radius) to the simulation's units (mm, g, ms, N).
 """
 
 from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Annotated
+
+from pydantic import Field
 
 from icrcage.errors import UserError
-
-#: The section's defaults (config/physics/default.yaml mirrors them).
-DEFAULTS: dict = {
-    "enabled": True,
-    "objects": None,
-    "grasps": None,
-    "seed": 0,
-    "trials": 16,
-    "density": 0.02,
-    "force": 0.5,
-    "friction": None,
-    "noise": 0.03,
-    "tolerance": 0.05,
-    "fingers": {"radius": 1.5, "clearance": 1.0, "patch_radius": 2.0, "mass_ratio": 0.5},
-    "time_step": 0.001,
-    "iterations": 10,
-    "squeeze": {"steps": 30, "speed": 0.1, "damping": 0.8},
-    "shake": {"segments": 2, "duration": 0.04, "amplitude": 10.0, "angular_amplitude": 200.0,
-              "check_every": 10},
-    "decomposition_tolerance": 0.01,
-    "out_dir": "results/physics",
-    "tables_dir": "results/tables",
-    "figures_dir": "results/figures",
-    "figures": {"enabled": True, "dpi": 100, "grasps": 3, "trials": 4},
-    "correlations": {"bins": 10},
-    "progress_every": 500,
-}
+from icrcage.grasp2d.settings import PHYSICS_DATASET
+from icrcage.schema import Section
 
 #: the label's dataset name and column of the feature table
-DATASET = "D_P"
+DATASET = PHYSICS_DATASET
+
+PositiveInt = Annotated[int, Field(ge=1)]
+Count = Annotated[int, Field(ge=0)]
+NonNegative = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+
+
+class Fingers(Section):
+    """``physics.fingers``: fingertip discs, their start and the soft-finger contact patch."""
+
+    radius: Positive
+    clearance: Positive
+    patch_radius: NonNegative
+    mass_ratio: Positive
+
+
+class Squeeze(Section):
+    """``physics.squeeze``: the pinch."""
+
+    steps: PositiveInt
+    speed: Positive
+    damping: Annotated[float, Field(gt=0.0, le=1.0)]
+
+
+class Shake(Section):
+    """``physics.shake``: accelerate-then-brake segments after the lift."""
+
+    segments: Count
+    duration: NonNegative
+    amplitude: NonNegative
+    angular_amplitude: NonNegative
+    check_every: PositiveInt
+
+
+class PhysicsFigures(Section):
+    """``physics.figures``: a few trials of the best, median and worst grasps per object."""
+
+    enabled: bool
+    dpi: PositiveInt
+    grasps: PositiveInt
+    trials: PositiveInt
+
+
+class Correlations(Section):
+    """``physics.correlations``: the binned figure of D_P against f_pc and f_is."""
+
+    bins: Annotated[int, Field(ge=2)]
+
+
+class PhysicsSettings(Section):
+    """The ``physics`` section (issue 13): objects and grasps, trials, the physical parameters,
+    the fingers, the squeeze and the shake, outputs, figures and correlations."""
+
+    enabled: bool
+    objects: list[str] | None
+    grasps: PositiveInt | None
+    seed: Count
+    trials: PositiveInt
+    density: Positive
+    force: Positive
+    friction: NonNegative | None
+    noise: NonNegative
+    tolerance: Positive
+    fingers: Fingers
+    time_step: Positive
+    iterations: PositiveInt
+    squeeze: Squeeze
+    shake: Shake
+    decomposition_tolerance: Positive
+    out_dir: str
+    tables_dir: str
+    figures_dir: str
+    figures: PhysicsFigures
+    correlations: Correlations
+    progress_every: PositiveInt
 
 
 def merged(section: dict | None) -> dict:
-    """``section`` over :data:`DEFAULTS` (nested mappings merged key by key)."""
-    from icrcage.config import merge_defaults
+    """``section`` over the YAML's defaults (config/physics/default.yaml; nested mappings merged
+    key by key): the section the stage's Python API works on when a caller gives only some keys."""
+    from icrcage.config import merge_defaults, section_defaults
 
-    return merge_defaults(DEFAULTS, section)
-
-
-def _int(value, key: str, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise UserError(f"physics.{key}={value!r}: must be an integer >= {low}")
-    return value
-
-
-def _number(value, key: str, low: float | None = None, open_low: bool = False,
-            high: float | None = None) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise UserError(f"physics.{key}={value!r}: must be a number")
-    if low is not None and (value < low or (open_low and value <= low)):
-        raise UserError(f"physics.{key}={value!r}: must be {'>' if open_low else '>='} {low}")
-    if high is not None and value > high:
-        raise UserError(f"physics.{key}={value!r}: must be <= {high}")
-    return float(value)
+    return merge_defaults(section_defaults("physics"), section)
 
 
 def check_section(section: dict | None) -> dict:
-    """Raise UserError (one line) for an impossible value; returns the merged section."""
+    """The merged section, unchanged; UserError (one line naming the key) for an impossible value."""
     s = merged(section)
-    unknown = sorted(set(s) - set(DEFAULTS))
-    if unknown:
-        raise UserError(f"physics: unknown key(s) {unknown}")
-    if not isinstance(s["enabled"], bool):
-        raise UserError(f"physics.enabled={s['enabled']!r}: must be true or false")
-    objects = s["objects"]
-    if objects is not None and (not isinstance(objects, (list, tuple))
-                                or not all(isinstance(o, str) for o in objects)):
-        raise UserError(f"physics.objects={objects!r}: expected null (the objects of the feature "
-                        "table) or a list of names")
-    if s["grasps"] is not None:
-        _int(s["grasps"], "grasps", 1)
-    _int(s["seed"], "seed", 0)
-    _int(s["trials"], "trials", 1)
-    _number(s["density"], "density", 0.0, open_low=True)
-    _number(s["force"], "force", 0.0, open_low=True)
-    if s["friction"] is not None:
-        _number(s["friction"], "friction", 0.0)
-    _number(s["noise"], "noise", 0.0)
-    _number(s["tolerance"], "tolerance", 0.0, open_low=True)
-    f = s["fingers"]
-    _number(f["radius"], "fingers.radius", 0.0, open_low=True)
-    _number(f["clearance"], "fingers.clearance", 0.0, open_low=True)
-    _number(f["patch_radius"], "fingers.patch_radius", 0.0)
-    _number(f["mass_ratio"], "fingers.mass_ratio", 0.0, open_low=True)
-    _number(s["time_step"], "time_step", 0.0, open_low=True)
-    _int(s["iterations"], "iterations", 1)
-    _int(s["squeeze"]["steps"], "squeeze.steps", 1)
-    _number(s["squeeze"]["speed"], "squeeze.speed", 0.0, open_low=True)
-    _number(s["squeeze"]["damping"], "squeeze.damping", 0.0, open_low=True, high=1.0)
-    sh = s["shake"]
-    _int(sh["segments"], "shake.segments", 0)
-    _number(sh["duration"], "shake.duration", 0.0)
-    _number(sh["amplitude"], "shake.amplitude", 0.0)
-    _number(sh["angular_amplitude"], "shake.angular_amplitude", 0.0)
-    _int(sh["check_every"], "shake.check_every", 1)
-    _number(s["decomposition_tolerance"], "decomposition_tolerance", 0.0, open_low=True)
-    _int(s["figures"]["grasps"], "figures.grasps", 1)
-    _int(s["figures"]["trials"], "figures.trials", 1)
-    _int(s["correlations"]["bins"], "correlations.bins", 2)
-    _int(s["progress_every"], "progress_every", 1)
+    PhysicsSettings.check(s, "physics")
     return s
 
 
