@@ -236,3 +236,45 @@ def test_two_fits_give_identical_weights():
                          capture_output=True, timeout=120)
     assert res.returncode == 0, res.stderr.decode()[-2000:]
     assert res.stdout == a.params_.numpy().tobytes()
+
+
+def test_the_regressor_is_a_scikit_learn_estimator():
+    """sklearn.base.clone gives an unfitted copy with the same parameters; cross_val_score runs
+    it over sklearn's KFold and its fold-0 score is the project's CV fold 0 (the same folds and
+    the same seed: cv.cross_validate trains fold k with random_state = seed + k)."""
+    from sklearn.base import clone
+    from sklearn.model_selection import KFold, cross_val_score
+
+    X, y = synthetic(n=120)
+    settings = TrainSettings(**{**FAST, "iterations": 10})
+    model = GraspQualityRegressor("N_t3", settings, random_state=4)
+    copy = clone(model)
+    assert copy is not model and copy.get_params() == model.get_params()
+    assert copy.get_params()["settings"] == settings and copy.get_params()["random_state"] == 4
+    model.fit(X, y)
+    assert not hasattr(clone(model), "params_") and hasattr(model, "params_")
+    folds = KFold(3, shuffle=True, random_state=4)
+    scores = cross_val_score(model, X, y, cv=folds, scoring="neg_root_mean_squared_error")
+    again = cross_val_score(model, X, y, cv=folds, scoring="neg_root_mean_squared_error")
+    np.testing.assert_array_equal(scores, again)
+    ours = cv.cross_validate(X, y, "N_t3", settings, n_splits=3, seed=4, folds=[0])
+    assert -scores[0] == pytest.approx(ours["folds"][0]["rmse"], rel=1e-12)
+    assert model.score(X, y) == pytest.approx(1 - np.sum((model.predict(X) - y) ** 2)
+                                              / np.sum((y - y.mean()) ** 2))
+
+
+def test_the_regressor_defaults_are_the_yaml():
+    """With no structure and no settings the regressor trains learn.best with learn.train of
+    config/learn/default.yaml (no Python copy of either)."""
+    from icrcage.config import section_defaults
+
+    learn = section_defaults("learn")
+    model = GraspQualityRegressor()
+    assert model.get_params() == {"structure": None, "settings": None, "random_state": 0}
+    X, y = synthetic(n=40)
+    fast = GraspQualityRegressor(settings=TrainSettings(**{**FAST, "iterations": 2})).fit(X, y)
+    assert fast.structure_.name == learn["best"]
+    from dataclasses import asdict
+
+    assert asdict(TrainSettings()) == learn["train"]
+

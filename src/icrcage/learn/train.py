@@ -1,8 +1,8 @@
 """Training of one grasp-quality network as the thesis (§4.5.2): an evolutionary initialisation of
 the weights, then a quasi-Newton method on the mean squared error.
 
-:class:`GraspQualityRegressor` is a small scikit-learn-like estimator (``fit(X, y)``,
-``predict(X)``, ``random_state``):
+:class:`GraspQualityRegressor` is a scikit-learn estimator (``fit(X, y)``, ``predict(X)``,
+``random_state``; ``sklearn.base.clone`` and ``cross_val_score`` apply):
 
 1. the inputs are standardised (scikit-learn's ``StandardScaler``, fitted on the training rows —
    OpenNN scales its inputs by mean and standard deviation too);
@@ -31,6 +31,8 @@ import time
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
+
+from sklearn.base import BaseEstimator, RegressorMixin
 
 from icrcage.errors import UserError
 
@@ -100,21 +102,31 @@ class TrainSettings:
         return s
 
 
-@dataclass
-class GraspQualityRegressor:
+class GraspQualityRegressor(RegressorMixin, BaseEstimator):
     """A network of one of the 14 structures, trained as the thesis; predicts qualities in [0, 1].
+
+    A scikit-learn estimator: the parameters are stored as given and checked by :meth:`fit`
+    (``sklearn.base.clone``, ``cross_val_score`` and the model-selection helpers apply);
+    ``score`` is R² (:class:`sklearn.base.RegressorMixin`).
 
     Parameters
     ----------
-    structure : str
-      ``N_t1`` ... ``N_m20d`` (:data:`.networks.STRUCTURES`).
-    settings : TrainSettings
+    structure : str, optional
+      ``N_t1`` ... ``N_m20d`` (:data:`.networks.STRUCTURES`); None: ``learn.best`` of
+      config/learn/default.yaml.
+    settings : TrainSettings, optional
+      None: ``learn.train`` of config/learn/default.yaml.
     random_state : int
+
+    Fitted attributes: ``structure_``, ``settings_``, ``n_features_in_``, ``scaler_``,
+    ``params_``, ``loss_curve_``, ``generation_loss_``, ``n_iter_``, ``fit_time_s_``.
     """
 
-    structure: str = "N_t20d"
-    settings: TrainSettings = field(default_factory=TrainSettings)
-    random_state: int = 0
+    def __init__(self, structure: str | None = None, settings: TrainSettings | None = None,
+                 random_state: int = 0):
+        self.structure = structure
+        self.settings = settings
+        self.random_state = random_state
 
     # ---- fit ------------------------------------------------------------------------------
 
@@ -124,9 +136,15 @@ class GraspQualityRegressor:
         from sklearn.preprocessing import StandardScaler
 
         X, y = _check_xy(X, y)
-        self.settings.check()
-        self.structure_ = networks.structure(self.structure)
-        dtype = getattr(torch, self.settings.dtype)
+        self.settings_ = self.settings if self.settings is not None else TrainSettings()
+        self.settings_.check()
+        name = self.structure
+        if name is None:
+            from icrcage.config import section_defaults
+
+            name = section_defaults("learn")["best"]
+        self.structure_ = networks.structure(name)
+        dtype = getattr(torch, self.settings_.dtype)
         self.n_features_in_ = X.shape[1]
         self.scaler_ = StandardScaler().fit(X)
         x = torch.as_tensor(self.scaler_.transform(X), dtype=dtype)
@@ -145,7 +163,7 @@ class GraspQualityRegressor:
         """The best network after the evolutionary initialisation, and the best RMSE per generation."""
         import torch
 
-        s, st = self.settings, self.structure_
+        s, st = self.settings_, self.structure_
         n = x.shape[0]
         rows = rng.choice(n, size=s.fitness_rows, replace=False) if n > s.fitness_rows else None
         xf = x if rows is None else x[torch.as_tensor(rows)]
@@ -181,7 +199,7 @@ class GraspQualityRegressor:
         """L-BFGS from ``start``; returns the weights and the training RMSE after each iteration."""
         import torch
 
-        s, st = self.settings, self.structure_
+        s, st = self.settings_, self.structure_
         w = start.clone().requires_grad_(True)
         if s.iterations == 0:
             return w.detach(), []
@@ -235,8 +253,8 @@ class GraspQualityRegressor:
 
         buf = io.BytesIO()
         torch.save({
-            "structure": self.structure, "random_state": self.random_state,
-            "settings": asdict(self.settings), "features": list(features or []),
+            "structure": self.structure_.name, "random_state": self.random_state,
+            "settings": asdict(self.settings_), "features": list(features or []),
             "params": self.params_, "scaler_mean": self.scaler_.mean_,
             "scaler_scale": self.scaler_.scale_, "loss_curve": self.loss_curve_,
         }, buf)
@@ -251,6 +269,7 @@ class GraspQualityRegressor:
         d = torch.load(io.BytesIO(data), weights_only=False)
         model = cls(structure=d["structure"], settings=TrainSettings(**d["settings"]),
                     random_state=d["random_state"])
+        model.settings_ = model.settings
         model.structure_ = networks.structure(d["structure"])
         model.params_ = d["params"]
         model.scaler_ = StandardScaler()
