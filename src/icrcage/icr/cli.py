@@ -37,7 +37,8 @@ class _Parser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     # no usage line of its own: `icrcage icr --help` starts with the STAGES line (icrcage.cli)
     p = _Parser(prog="icrcage icr", usage=argparse.SUPPRESS,
-                                description=__doc__.split("\n\n", 2)[2].strip())
+                description=__doc__.split("\n\n", 2)[2].strip(),
+                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("mesh", help="mesh file (PLY, OBJ, STL, OFF, GLB), used as given")
     p.add_argument("--theta", type=float, required=True, help="friction-cone half-angle, degrees")
     p.add_argument("--backend", default=None,

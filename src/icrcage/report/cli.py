@@ -36,6 +36,8 @@ log = logging.getLogger("icrcage.report")
 
 TABLES_USAGE = "usage: icrcage tables [-q] [KEY=VALUE ...]"
 FIGURES_USAGE = "usage: icrcage figures [object=NAME[,NAME...]] [-q] [KEY=VALUE ...]"
+#: what --help says above the flags: this docstring without its synopsis
+HELP = __doc__.split("\n\n", 2)[2].strip()
 
 
 def load_tree(overrides: Sequence[str]) -> dict:
@@ -99,8 +101,8 @@ def _tables(argv: list[str]) -> None:
     from icrcage.report.tables import make_tables
     from icrcage.tracking import stage_run
 
-    p = _Parser(prog="icrcage tables", usage=argparse.SUPPRESS,
-                description="Tables 1 and 2 (CSV + Markdown) from the ICR summaries.")
+    p = _Parser(prog="icrcage tables", usage=argparse.SUPPRESS, description=HELP,
+                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--summaries", type=Path, default=None,
                    help="alias of icr.out_dir=DIR: root of <object>/theta<θ>/<variant>/summary.json")
     p.add_argument("--out", type=Path, default=None, help="alias of report.tables_dir=DIR")
@@ -142,8 +144,8 @@ def _figures(argv: list[str]) -> None:
     from icrcage.report.figures import make_figures
     from icrcage.tracking import stage_run
 
-    p = _Parser(prog="icrcage figures", usage=argparse.SUPPRESS,
-                description="Figures 8 and 9 (PNG) for each object's ICR output.")
+    p = _Parser(prog="icrcage figures", usage=argparse.SUPPRESS, description=HELP,
+                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--object", dest="name", default=None, help="alias of object=NAME")
     p.add_argument("--mesh", type=Path, default=None,
                    help="the processed mesh PLY the ICR ran on (default mesh.out_dir/NAME.ply)")
