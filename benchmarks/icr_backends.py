@@ -23,7 +23,6 @@ Every variant's result (levels, best ICR, per-element map) is compared with the 
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 import logging
 import os
@@ -36,11 +35,11 @@ from pathlib import Path
 
 import pandas as pd
 
+from icrcage.config import section_defaults
 from icrcage.icr import from_mesh, run_icr
 from icrcage.icr.engine import warm_up
 from icrcage.mesh.io import load_mesh
 from icrcage.mesh.prepare import prepare_object
-from icrcage.mesh.sources import DEFAULT_CONFIG
 
 LARGE = ["sphere", "cube", "banana", "pitcher_base", "cup", "tomato_soup_can", "mustard_bottle",
          "bleach_cleanser", "orange", "power_drill"]
@@ -63,7 +62,7 @@ def mesh_path(name: str, mesh_dir: Path, target: int | None = None) -> Path:
     stem = name if target is None else f"{name}_{target}"
     path = mesh_dir / f"{stem}.ply"
     if not path.exists():
-        cfg = copy.deepcopy(DEFAULT_CONFIG)
+        cfg = section_defaults("mesh")
         if name not in cfg["objects"]:
             cfg["objects"][name] = ycb_spec(name)
         if target is not None:

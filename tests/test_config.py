@@ -7,6 +7,7 @@ import json
 import pytest
 
 from icrcage import config as icfg
+from icrcage import schemas
 from icrcage.errors import UserError
 
 
@@ -100,12 +101,12 @@ def test_every_section_round_trips_through_overrides(experiment):
 @pytest.mark.parametrize(
     ("overrides", "expected"),
     [
-        (["icr.thetas=[0,20]"], "outside (0, 90)"),
-        (["icr.thetas=[10,90]"], "outside (0, 90)"),
-        (["icr.figure_theta=95"], "outside (0, 90)"),
-        (["icr.threads=0"], "threads=0 must be an integer >= 1"),
+        (["icr.thetas=[0,20]"], "icr.thetas.0=0: outside (0, 90)"),
+        (["icr.thetas=[10,90]"], "icr.thetas.1=90: outside (0, 90)"),
+        (["icr.figure_theta=95"], "icr.figure_theta=95: outside (0, 90)"),
+        (["icr.threads=0"], "icr.threads=0: input should be greater than or equal to 1"),
         (["icr.timing.backends=[cpu-t0]"], "threads=0"),
-        (["icr.backend=gpu"], "unknown backend 'gpu'"),
+        (["icr.backend=gpu"], "icr.backend='gpu': input should be 'reference', 'cpu', 'cuda'"),
         (["icr.timing.backends=[warp-t2]"], "unknown backend 'warp'"),
         (["experiment=nope"], "unknown experiment 'nope' (choose from: paper, quick)"),
         (["icr.nope=1"], "icr.nope"),
@@ -118,7 +119,7 @@ def test_every_section_round_trips_through_overrides(experiment):
 )
 def test_impossible_values_are_one_line_user_errors(overrides, expected):
     with pytest.raises(UserError) as info:
-        icfg.compose(overrides)
+        schemas.compose(overrides)
     message = str(info.value)
     assert expected in message
     assert "\n" not in message
@@ -182,7 +183,7 @@ def test_cached_tree_is_validated_and_errors_are_not_cached(tmp_path, monkeypatc
     bad = ["experiment=x", "icr.figure_theta=10", "icr.threads=0"]
     for _ in range(2):  # composed, then read back: the checks stop it both times
         with pytest.raises(UserError, match="icr.threads"):
-            icfg.compose(bad, config_dir=root)
+            schemas.compose(bad, config_dir=root)
     (path,) = cache.glob("*.json")
     path.unlink()
     # a cut-short cache file is composed again and replaced

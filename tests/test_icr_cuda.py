@@ -11,7 +11,6 @@
   runs cpu and records it; importing icrcage never imports pycuda; memory plans and refusals.
 """
 
-import copy
 import json
 import math
 import os
@@ -129,9 +128,9 @@ def banana_2k(tmp_path_factory):
         return from_mesh(*load_mesh(Path(ready) / "banana_2000.ply"))
     pytest.importorskip("pymeshlab", reason="remeshing the banana needs pymeshlab")
     from icrcage.mesh.prepare import prepare_object
-    from icrcage.mesh.sources import DEFAULT_CONFIG
+    from icrcage.config import section_defaults
 
-    cfg = copy.deepcopy(DEFAULT_CONFIG)
+    cfg = section_defaults("mesh")
     cfg["target_faces"] = 2000
     out = tmp_path_factory.mktemp("meshes")
     prepare_object("banana", cfg, out)

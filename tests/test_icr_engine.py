@@ -1,6 +1,5 @@
 """The ICR engine: reference == cpu on awkward meshes, Table 2 of the thesis, termination."""
 
-import copy
 
 import numpy as np
 import pytest
@@ -35,9 +34,9 @@ def sphere(grid):
 def banana_2k(tmp_path_factory):
     from icrcage.mesh.io import load_mesh
     from icrcage.mesh.prepare import prepare_object
-    from icrcage.mesh.sources import DEFAULT_CONFIG
+    from icrcage.config import section_defaults
 
-    cfg = copy.deepcopy(DEFAULT_CONFIG)
+    cfg = section_defaults("mesh")
     cfg["target_faces"] = 2000
     out = tmp_path_factory.mktemp("meshes")
     prepare_object("banana", cfg, out)

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from icrcage import config as icfg
+from icrcage import schemas
 from icrcage.errors import UserError
 from icrcage.geometry.force_closure import cos2_of
 from icrcage.icr import _kernels, cuda, cuda_emulator, from_mesh, icr_regions, run_icr
@@ -125,10 +126,10 @@ def test_impossible_openings_are_user_errors(value):
 
 
 def test_config_and_features_check_the_opening():
-    with pytest.raises(UserError, match=r"^icr\.max_opening=-2\.0: must be"):
-        icfg.compose(["icr.max_opening=-2"])
-    with pytest.raises(UserError, match=r"^features\.max_opening=0\.0: must be"):
-        icfg.compose(["features.max_opening=0"])
+    with pytest.raises(UserError, match=r"^icr\.max_opening=-2: must be"):
+        schemas.compose(["icr.max_opening=-2"])
+    with pytest.raises(UserError, match=r"^features\.max_opening=0: must be"):
+        schemas.compose(["features.max_opening=0"])
     cfg = icfg.compose(["icr.max_opening=0.05", "features.max_opening=12"])
     assert cfg["icr"]["max_opening"] == 0.05 and cfg["features"]["max_opening"] == 12
     assert icfg.compose([])["icr"]["max_opening"] is None

@@ -25,8 +25,7 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 PACKAGE = "icrcage"
 
 # Function-level imports that close a cycle today and are tolerated, as (importer, imported).
-# config.validate dispatches to each stage's own check_section (and compose to the survey's
-# rater files) through lazy imports, while those stage modules import config at call time:
+# config.validate dispatches to each stage's own check_section through lazy imports, while those stage modules import config at call time:
 # the core depends on the stages. Inverting that is the typed-schema work of issue 17, not done
 # yet. grasp2d.stage reads the physics stage's dataset name while physics.settings reads the
 # feature stage's objects. Each edge listed must still exist, so the list cannot go stale; any
@@ -36,7 +35,6 @@ KNOWN_LAZY_EDGES: set[tuple[str, str]] = {
     ("icrcage.config", "icrcage.grasp2d.stage"),
     ("icrcage.config", "icrcage.learn.stage"),
     ("icrcage.config", "icrcage.physics.settings"),
-    ("icrcage.config", "icrcage.survey.settings"),
     ("icrcage.grasp2d.stage", "icrcage.physics.settings"),
 }
 
@@ -195,7 +193,7 @@ def test_graph_sees_the_package():
     assert "icrcage.icr.engine" in eager and "icrcage.config" in eager
     assert "icrcage.errors" in eager["icrcage.icr.engine"]  # ``from ..errors import UserError``
     assert "icrcage.icr._kernels" in lazy["icrcage.icr.engine"]  # imported inside functions
-    assert "icrcage.icr.elements" in eager["icrcage.icr"]  # the package's re-export
+    assert "icrcage.icr.elements" in eager["icrcage.icr.engine"]  # ``from .elements import Elements``
 
 
 def test_find_cycles_reports_the_path():

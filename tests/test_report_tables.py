@@ -14,7 +14,7 @@ import pandas as pd
 import pytest
 
 from icrcage.errors import UserError
-from icrcage.report.published import DEFAULT_REPORT_CFG, load_published, report_cfg
+from icrcage.report.published import load_published, report_cfg
 from icrcage.report.tables import COLUMNS, NA, collect_summaries, make_tables, ply_face_count
 
 
@@ -72,7 +72,7 @@ def test_published_data_is_the_thesis_tables():
 
 def test_every_default_analogue_has_published_rows():
     names = set(load_published()["object"])
-    for obj, entry in DEFAULT_REPORT_CFG["analogues"].items():
+    for obj, entry in report_cfg()["analogues"].items():
         if entry is not None:
             assert entry["published"] in names, obj
 
@@ -218,8 +218,8 @@ def test_config_lists_and_objects_in_no_table(tmp_path, caplog):
     assert list(tables["table1"]["object"]) == ["banana"]
     assert "my_mug" in caplog.text
     cfg = report_cfg(section)
-    assert cfg["tables"]["table1"]["title"] == DEFAULT_REPORT_CFG["tables"]["table1"]["title"]
-    assert cfg["analogues"] == DEFAULT_REPORT_CFG["analogues"]
+    assert cfg["tables"]["table1"]["title"] == report_cfg()["tables"]["table1"]["title"]
+    assert cfg["analogues"] == report_cfg()["analogues"]
 
 
 def test_analogue_mapping_is_config(tmp_path):
@@ -280,7 +280,7 @@ def test_unknown_variant_dirs_are_ignored(tmp_path):
     root = tmp_path / "icr"
     write_summary(root, "sphere_s", 20, "reference-t1", total=1.0)
     write_summary(root, "sphere_s", 20, "cpu-t4", total=0.1)
-    df = collect_summaries(root, DEFAULT_REPORT_CFG["variants"])
+    df = collect_summaries(root, report_cfg()["variants"])
     assert list(df["role"]) == ["reference"]
 
 

@@ -1,6 +1,7 @@
 # Report stage: results/tables/table{1,2}.{csv,md} (icrcage tables) and
 # results/figures/fig8_<object>.png, fig9_<object>.png (icrcage figures).
-# Mirrors icrcage.report.published.DEFAULT_REPORT_CFG (the report code merges this over it).
+# The one place of the section's defaults (schema: icrcage.report.settings.ReportSettings;
+# icrcage.report.published.report_cfg merges a partial section over them).
 
 # variant role -> folder name under results/icr/<object>/theta<theta>/ (see icr.timing.backends)
 variants:
@@ -42,3 +43,6 @@ figures:
   region_alpha: 0.95
   elev_deg: 20.0
   azim_offset_deg: 50.0
+# where `icrcage tables` / `icrcage figures` write (the Snakefile's rules name their own paths)
+tables_dir: results/tables
+figures_dir: results/figures

@@ -1,7 +1,7 @@
 # Grasp survey (thesis §4.3, Figures 11-12): `icrcage survey plan|serve|invite|export|tables`.
 # plan writes <out_dir>/<name>/plan.parquet; serve runs the web app on a database (db); export
 # writes one label file D_<rater>.csv per rater; tables reads the rater files of `raters`.
-# Mirrors icrcage.survey.settings.DEFAULTS; see docs/survey.md.
+# The one place of the section's defaults (schema: icrcage.survey.settings.SurveySettings); see docs/survey.md.
 enabled: true
 kind: expert                # expert: five labels on a fixed plan (survey 2 -> D_a, D_b, D_c)
                             # volunteer: a slider 0-1 on random force-closure grasps (survey 1 -> D_V)

@@ -19,7 +19,6 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
-import math
 import os
 import re
 import shlex
@@ -345,63 +344,6 @@ def validate(cfg: Mapping[str, Any], schemas: Mapping[str, Any] | None = None) -
             raise UserError(f"config: section {name!r} is missing")
         schema.check(cfg[name], name)
     # TODO(schemas): the checks below move into the stages' schemas, section by section
-    for name in STAGES:
-        if not isinstance(cfg.get(name), Mapping):
-            raise UserError(f"config: section {name!r} is missing")
-    icr = cfg["icr"]
-    thetas = icr.get("thetas")
-    if not isinstance(thetas, (list, tuple)) or not thetas:
-        raise UserError(f"icr.thetas={thetas!r}: expected a non-empty list of angles in degrees")
-    for t in thetas:
-        _check_theta(t, "icr.thetas")
-    if len({theta_label(t) for t in thetas}) != len(thetas):
-        raise UserError(f"icr.thetas={list(thetas)}: an angle is listed twice")
-    _check_backend(icr.get("backend"), "icr.backend")
-    _check_threads(icr.get("threads"), "icr.threads")
-    timing = icr.get("timing") or {}
-    backends = timing.get("backends")
-    if not isinstance(backends, (list, tuple)):
-        raise UserError(f"icr.timing.backends={backends!r}: expected a list like [cpu-t1, cpu-t2]")
-    for v in backends:
-        parse_variant(v)
-    repeats = timing.get("repeats")
-    if not _is_int(repeats) or repeats < 1:
-        raise UserError(f"icr.timing.repeats={repeats!r}: must be an integer >= 1")
-    if not isinstance(timing.get("exclusive", True), bool):
-        raise UserError(f"icr.timing.exclusive={timing.get('exclusive')!r}: must be true or false")
-    by_variant = timing.get("repeats_by_variant") or {}
-    if not isinstance(by_variant, Mapping):
-        raise UserError(f"icr.timing.repeats_by_variant={by_variant!r}: expected a mapping "
-                        "variant -> runs, like {reference-t1: 1}")
-    for v, r in by_variant.items():
-        parse_variant(v)
-        if not _is_int(r) or r < 1:
-            raise UserError(f"icr.timing.repeats_by_variant.{v}={r!r}: must be an integer >= 1")
-    objects = icr.get("objects")
-    if objects is not None and (
-        not isinstance(objects, (list, tuple)) or not all(isinstance(o, str) for o in objects)
-    ):
-        raise UserError(f"icr.objects={objects!r}: expected null (every object) or a list of names")
-    _check_theta(icr.get("figure_theta"), "icr.figure_theta")
-    from icrcage.icr.engine import check_max_opening
-
-    check_max_opening(icr.get("max_opening"), "icr.max_opening")
-
-    mesh = cfg["mesh"]
-    tf = mesh.get("target_faces")
-    if not _is_int(tf) or tf < 4:
-        raise UserError(f"mesh.target_faces={tf!r}: must be an integer >= 4")
-    mcf = mesh.get("min_component_fraction")
-    if not _is_number(mcf) or not 0 <= mcf < 1:
-        raise UserError(f"mesh.min_component_fraction={mcf!r}: must be in [0, 1)")
-    if not isinstance(mesh.get("objects") or {}, Mapping):
-        raise UserError("mesh.objects: expected a mapping name -> {source: ...}")
-
-    tracking = cfg["tracking"]
-    for key in ("uri", "artifacts", "experiment"):
-        if not isinstance(tracking.get(key), str) or not tracking[key]:
-            raise UserError(f"tracking.{key}={tracking.get(key)!r}: must be a non-empty string")
-
     features = cfg.get("features")
     if isinstance(features, Mapping):
         # The 2D feature stage checks its own keys (numpy only; no geometry library imported).
@@ -430,12 +372,6 @@ def validate(cfg: Mapping[str, Any], schemas: Mapping[str, Any] | None = None) -
 
         check_learn(dict(learn))
 
-    survey = cfg.get("survey")
-    if isinstance(survey, Mapping):
-        # The survey checks its own keys (no web framework imported).
-        from icrcage.survey.settings import check_section as check_survey
-
-        check_survey(dict(survey))
 
 
 def validate_dag(cfg: Mapping[str, Any]) -> None:
@@ -448,15 +384,6 @@ def validate_dag(cfg: Mapping[str, Any]) -> None:
 
 def _is_int(x: Any) -> bool:
     return isinstance(x, int) and not isinstance(x, bool)
-
-
-def _is_number(x: Any) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-
-
-def _check_theta(theta: Any, key: str) -> None:
-    if not _is_number(theta) or not 0 < theta < 90:
-        raise UserError(f"{key}: theta={theta!r} is outside (0, 90) degrees")
 
 
 def _check_threads(threads: Any, key: str) -> None:

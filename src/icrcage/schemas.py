@@ -12,9 +12,20 @@ import os
 from collections.abc import Iterable
 
 from icrcage import config
+from icrcage.icr.settings import IcrSettings
+from icrcage.mesh.settings import MeshSettings
+from icrcage.report.settings import ReportSettings
+from icrcage.survey.settings import SurveySettings
+from icrcage.tracking_settings import TrackingSettings
 
 #: section of the tree -> its schema (an :class:`icrcage.schema.Section` subclass)
-SCHEMAS: dict[str, type] = {}
+SCHEMAS: dict[str, type] = {
+    "mesh": MeshSettings,
+    "icr": IcrSettings,
+    "report": ReportSettings,
+    "tracking": TrackingSettings,
+    "survey": SurveySettings,
+}
 
 
 def compose(overrides: Iterable[str] = (), config_dir: str | os.PathLike | None = None) -> dict:

@@ -72,15 +72,6 @@ SQLITE_TIMEOUT_S = 60
 #: How long a tracking call is retried on a transient "database is locked" error.
 RETRY_FOR_S = 120.0
 
-#: The defaults of config/tracking/default.yaml, used when a caller passes no section and the
-#: config file cannot be read.
-DEFAULTS = {
-    "enabled": True,
-    "uri": "sqlite:///results/mlflow.db",
-    "artifacts": "results/mlruns",
-    "experiment": "icrcage",
-}
-
 _MAX_PARAM_CHARS = 6000  # MLflow's limit on a param value
 _log = logging.getLogger(__name__)
 T = TypeVar("T")
@@ -92,9 +83,11 @@ T = TypeVar("T")
 
 def settings(tracking: Mapping[str, Any] | None = None) -> dict:
     """The tracking section to use: ``tracking`` or config/tracking/default.yaml, plus environment."""
-    if tracking is None:
-        tracking = _default_section()
-    out = {**DEFAULTS, **dict(tracking)}
+    from icrcage.tracking_settings import TrackingSettings
+
+    out = dict(tracking or {})
+    if not set(TrackingSettings.model_fields) <= set(out):  # a partial section (or none)
+        out = {**_defaults(), **out}
     env_enabled = os.environ.get(ENV_ENABLED)
     if env_enabled is not None and env_enabled.strip().lower() in ("0", "false", "off", "no"):
         out["enabled"] = False
@@ -105,7 +98,7 @@ def settings(tracking: Mapping[str, Any] | None = None) -> dict:
 
 def tracking_uri(tracking: Mapping[str, Any] | None = None) -> str:
     """``$MLFLOW_TRACKING_URI`` or ``tracking.uri``; SQLite paths absolute, with a busy timeout."""
-    uri = os.environ.get(ENV_URI) or (tracking or DEFAULTS).get("uri") or DEFAULTS["uri"]
+    uri = os.environ.get(ENV_URI) or (tracking or {}).get("uri") or _defaults()["uri"]
     return normalize_uri(uri)
 
 
@@ -127,18 +120,11 @@ def enabled(tracking: Mapping[str, Any] | None = None) -> bool:
     return bool(settings(tracking)["enabled"])
 
 
-def _default_section() -> dict:
-    try:
-        import yaml
+def _defaults() -> dict:
+    """config/tracking/default.yaml's section: the keys a caller's section leaves out."""
+    from icrcage.config import section_defaults
 
-        from icrcage.config import config_dir
-
-        path = config_dir() / "tracking" / "default.yaml"
-        with open(path, encoding="utf-8") as fh:
-            data = yaml.safe_load(fh) or {}
-        return {k: v for k, v in data.items() if k in DEFAULTS}
-    except (OSError, ImportError, ValueError):
-        return dict(DEFAULTS)
+    return section_defaults("tracking")
 
 
 # --------------------------------------------------------------------------------------------

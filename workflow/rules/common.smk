@@ -143,6 +143,9 @@ def mesh_overrides(name):
     """The mesh section narrowed to one object: the global settings and objects.<name>, or the
     folders/clouds when the object is a file found there (out_dir: the rule passes out=)."""
     section = {k: v for k, v in MESH.items() if k not in ("objects", "folders", "clouds", "out_dir")}
+    # a null reconstruction option is the YAML's own value: left out, the job's params stay those
+    # of runs made before the key was written down (mesh.cloud.radii)
+    section["cloud"] = {k: v for k, v in MESH["cloud"].items() if v is not None}
     if MESH["objects"].get(name) is not None:
         section["objects"] = {name: MESH["objects"][name]}
     else:

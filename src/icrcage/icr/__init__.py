@@ -3,13 +3,37 @@
 The engine sees only extreme points, normals and an adjacency graph (:mod:`.elements`), so the same
 code serves triangle meshes, 2D contact points on a polygon's boundary and oriented point clouds.
 Numba kernels are compiled (or loaded from cache) on first use, not at import.
+
+Importing this package is cheap (:mod:`.settings`, the config schema, needs no numpy); the names
+below load their module on first use.
 """
 
-from .elements import Elements, from_contacts, from_mesh, from_point_cloud
-from .engine import BACKENDS, ICRResult, quality, run_icr
-from .regions import adjacency_ball, icr_regions, stable_set
+from __future__ import annotations
 
-__all__ = [
-    "BACKENDS", "Elements", "ICRResult", "adjacency_ball", "from_contacts", "from_mesh",
-    "from_point_cloud", "icr_regions", "quality", "run_icr", "stable_set",
-]
+import importlib
+
+_EXPORTS = {
+    "Elements": "elements",
+    "from_contacts": "elements",
+    "from_mesh": "elements",
+    "from_point_cloud": "elements",
+    "BACKENDS": "engine",
+    "ICRResult": "engine",
+    "quality": "engine",
+    "run_icr": "engine",
+    "adjacency_ball": "regions",
+    "icr_regions": "regions",
+    "stable_set": "regions",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(list(globals()) + __all__)

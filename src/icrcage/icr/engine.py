@@ -47,6 +47,7 @@ from ..errors import UserError
 from ..geometry.force_closure import cos2_of
 from .elements import Elements
 from .levels import level_record, log_level
+from .settings import check_max_opening  # noqa: F401  (part of the engine's API)
 
 log = logging.getLogger("icrcage.icr")
 
@@ -124,22 +125,6 @@ def _pick_best(levels: list) -> dict | None:
         if best is None or b["q"] > best["q"]:
             best = {"h": level["h"], **b}
     return best
-
-
-def check_max_opening(value, name: str = "max_opening") -> float | None:
-    """The hand's opening as a float, or None (no limit); UserError unless None or a number > 0.
-
-    ``inf`` is accepted and means no limit as well.
-    """
-    if value is None:
-        return None
-    reason = "must be a number > 0 (mesh units), or null for no limit"
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise UserError(f"{name}={value!r}: {reason}")
-    value = float(value)
-    if not value > 0:
-        raise UserError(f"{name}={value!r}: {reason}")
-    return None if math.isinf(value) else value
 
 
 def opening_limit2(max_opening: float | None) -> float:

@@ -2,6 +2,7 @@
 
 Modules:
 
+``settings``     the ``mesh`` config section's schema
 ``sources``      which objects the config names and where their triangles come from
 ``primitives``   Blender-style ico-spheres, the box
 ``io``           ``load_mesh`` for any mesh file, float64 PLY writing, atomic writes
@@ -22,7 +23,6 @@ import importlib
 _EXPORTS = {
     "object_names": "sources",
     "object_specs": "sources",
-    "DEFAULT_CONFIG": "sources",
     "YCB_FILES": "sources",
     "ico_sphere": "primitives",
     "load_mesh": "io",

@@ -25,10 +25,10 @@ log = logging.getLogger("icrcage.mesh")
 
 
 def _option(mesh_cfg: dict, key: str):
-    from icrcage.mesh.sources import DEFAULT_CONFIG
+    from icrcage.mesh.sources import option
 
-    value = (mesh_cfg or {}).get(key, DEFAULT_CONFIG[key])
-    return DEFAULT_CONFIG[key] if value is None else value
+    value = option(mesh_cfg, key)
+    return option(None, key) if value is None else value
 
 
 def _number(mesh_cfg: dict, key: str, kind=float, low=None):
@@ -58,7 +58,7 @@ def prepare_object(name: str, mesh_cfg: dict, out_dir: str | os.PathLike) -> dic
     name : str
       An object of ``object_names(mesh_cfg)``.
     mesh_cfg : dict
-      The ``mesh`` config section; missing keys take ``sources.DEFAULT_CONFIG``'s values.
+      The ``mesh`` config section; missing keys take their values in ``config/mesh/default.yaml``.
     out_dir : path
       Created if needed.
 

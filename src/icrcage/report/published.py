@@ -4,7 +4,7 @@ The published numbers are carried as package data (``icrcage/report/data/table{1
 transcribed from the thesis text) so that the regenerated tables can be printed beside them without
 any outside file. Which of our objects is printed beside which published object, and which table it
 goes in, is data: the ``analogues`` and ``tables`` mappings of the report config section, whose
-defaults are :data:`DEFAULT_REPORT_CFG` (the workflow's ``config/report/default.yaml`` mirrors them).
+defaults live in ``config/report/default.yaml`` (:func:`report_cfg` merges a section over them).
 """
 
 from __future__ import annotations
@@ -34,65 +34,6 @@ PUBLISHED_COLUMNS = [
 PUBLISHED_FILES = {"table1": "table1_published.csv", "table2": "table2_published.csv"}
 
 
-def _analogue(name: str, origin: str) -> dict[str, Any]:
-    return {"published": name, "same_object": False, "origin": origin}
-
-
-def _same(name: str) -> dict[str, Any]:
-    return {"published": name, "same_object": True, "origin": "Blender"}
-
-
-#: Defaults of the ``report`` config section. A config section given to the report functions is
-#: deep-merged over these (dicts merge key by key; lists and scalars replace; ``null`` removes an
-#: analogue).
-DEFAULT_REPORT_CFG: dict[str, Any] = {
-    # variant role -> directory name under results/icr/<object>/theta<θ>/
-    "variants": {
-        "reference": "reference-t1",
-        "cpu_t1": "cpu-t1",
-        "cpu_t2": "cpu-t2",
-        "cuda": "cuda-t1",
-    },
-    # output table -> its title and objects; "*" = every summarised object no other table names
-    "tables": {
-        "table1": {"title": "Result and runtime comparison for large objects", "objects": "*"},
-        "table2": {
-            "title": "Result and runtime comparison for spherical objects with vary size",
-            "objects": ["sphere_s", "sphere_m", "sphere_l"],
-        },
-    },
-    # our object -> the published object printed beside it. same_object: the thesis used the same
-    # shape (Blender-made sphere/cube); otherwise ours is a YCB object standing in for the thesis's
-    # KIT or Artec scan named by `origin` (thesis Figure 7). An object absent or null here has
-    # empty published columns.
-    "analogues": {
-        "sphere_s": _same("Sphere S"),
-        "sphere_m": _same("Sphere M"),
-        "sphere_l": _same("Sphere L"),
-        "sphere": _same("Sphere"),
-        "cube": _same("Cube"),
-        "banana": _analogue("Banana", "Artec"),
-        "orange": _analogue("Melon", "Artec"),
-        "pitcher_base": _analogue("Pitcher", "KIT"),
-        "cup": _analogue("Cup", "KIT"),
-        "tomato_soup_can": _analogue("Tin", "KIT"),
-        "mustard_bottle": _analogue("Shower Gel", "KIT"),
-        "bleach_cleanser": _analogue("Deodorant", "KIT"),
-        "power_drill": None,
-    },
-    # Figures 8 and 9
-    "figures": {
-        "width_px": 1600,
-        "height_px": 800,
-        "dpi": 100,
-        "mesh_alpha": 0.12,
-        "region_alpha": 0.95,
-        "elev_deg": 20.0,
-        "azim_offset_deg": 50.0,
-    },
-}
-
-
 def merge_cfg(base: dict[str, Any], override: dict[str, Any] | None) -> dict[str, Any]:
     """Deep-merge ``override`` over a copy of ``base``: dicts merge key by key, the rest replaces."""
     out = copy.deepcopy(base)
@@ -105,8 +46,12 @@ def merge_cfg(base: dict[str, Any], override: dict[str, Any] | None) -> dict[str
 
 
 def report_cfg(section: dict[str, Any] | None = None) -> dict[str, Any]:
-    """The effective report settings: ``section`` (the config's ``report`` dict) over the defaults."""
-    return merge_cfg(DEFAULT_REPORT_CFG, section)
+    """The effective report settings: ``section`` (the config's ``report`` dict, or part of it)
+    over the defaults of ``config/report/default.yaml`` (dicts merge key by key; lists and scalars
+    replace; ``null`` removes an analogue)."""
+    from icrcage.config import section_defaults
+
+    return merge_cfg(section_defaults("report"), section)
 
 
 def load_published(table: str | None = None) -> pd.DataFrame:

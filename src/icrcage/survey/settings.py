@@ -1,4 +1,5 @@
-"""The ``survey`` section of the config: defaults, checks, file names, and the rater files.
+"""The ``survey`` section of the config: its schema (the defaults live in
+``config/survey/default.yaml``), file names, and the rater files.
 
 The rater files (``survey.raters``: label files ``D_<name>.csv`` as ``icrcage survey export``
 writes them, or folders holding them) are label datasets like any other: :func:`with_rater_files`
@@ -11,8 +12,12 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Annotated, Literal
+
+from pydantic import AfterValidator, Field, model_validator
 
 from icrcage.errors import UserError
+from icrcage.schema import Section
 
 KINDS = ("expert", "volunteer")
 #: The expert survey's five answers (thesis §4.3): button name -> value.
@@ -21,78 +26,103 @@ EXPERT_LABELS = {"Worst": 0.0, "Bad": 0.25, "Mediocre": 0.5, "Good": 0.75, "Best
 RATER_GLOB = "D_*.csv"
 DUPLICATES_PREFIX = "duplicates_"
 
-#: The section's defaults (config/survey/default.yaml mirrors them).
-DEFAULTS: dict = {
-    "enabled": True,
-    "kind": "expert",
-    "name": "expert",
-    "objects": None,
-    "per_object": 100,
-    "seed": 0,
-    "predictions": "D_S",
-    "groups": {"high": {"above": 0.8, "count": 20}, "low": {"below": 0.2, "count": 20},
-               "middle": {"count": 51}, "duplicates_per_group": 3},
-    "out_dir": "results/survey",
-    "db": "results/survey/survey.db",
-    "host": "127.0.0.1",
-    "port": 8000,
-    "raters": [],
-    "tables_dir": "results/tables",
-    "figures_dir": "results/figures",
-    "dpi": 100,
-}
+Count = Annotated[int, Field(ge=0)]
+NonEmpty = Annotated[str, Field(min_length=1)]
 
 
-def merged(section: dict | None) -> dict:
-    """``section`` over :data:`DEFAULTS` (nested mappings merged key by key)."""
-    from icrcage.config import merge_defaults
-
-    return merge_defaults(DEFAULTS, section)
-
-
-def _count(value, key: str, low: int = 0) -> int:
-    if not isinstance(value, int) or isinstance(value, bool) or value < low:
-        raise UserError(f"survey.{key}={value!r}: must be an integer >= {low}")
+def _bound(value: float) -> float:
+    if not 0 <= value <= 1:
+        raise ValueError("must be a number in [0, 1]")
     return value
 
 
-def _bound(value, key: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 1:
-        raise UserError(f"survey.{key}={value!r}: must be a number in [0, 1]")
-    return float(value)
-
-
-def check_section(section: dict) -> dict:
-    """The merged section; UserError (one line) for an impossible value."""
-    s = merged(section)
-    if s["kind"] not in KINDS:
-        raise UserError(f"survey.kind={s['kind']!r}: choose from {', '.join(KINDS)}")
-    name = str(s["name"])
+def _folder_name(name: str) -> str:
     if not name or "/" in name or name.startswith("."):
-        raise UserError(f"survey.name={s['name']!r}: must be a plain folder name")
-    per_object = _count(s["per_object"], "per_object", 1)
-    _count(s["seed"], "seed")
-    _count(s["port"], "port", 1)
-    objects = s["objects"]
-    if objects is not None and (not isinstance(objects, (list, tuple)) or not objects
-                                or not all(isinstance(o, str) for o in objects)):
-        raise UserError(f"survey.objects={objects!r}: expected null or a list of object names")
-    g = s["groups"]
-    high, low = _bound(g["high"]["above"], "groups.high.above"), _bound(g["low"]["below"],
-                                                                        "groups.low.below")
-    if not low < high:
-        raise UserError(f"survey.groups: low.below={low} must be under high.above={high}")
-    counts = [_count(g[k]["count"], f"groups.{k}.count") for k in ("high", "low", "middle")]
-    dup = _count(g["duplicates_per_group"], "groups.duplicates_per_group")
-    if s["kind"] == "expert" and sum(counts) + 3 * dup != per_object:
-        raise UserError(f"survey.per_object={per_object}: the expert plan's groups add up to "
-                        f"{sum(counts)} + 3 x {dup} duplicates = {sum(counts) + 3 * dup}")
+        raise ValueError("must be a plain folder name")
+    return name
+
+
+Bound = Annotated[float, AfterValidator(_bound)]
+
+
+class HighGroup(Section):
+    """``survey.groups.high``: grasps the network rates above ``above``."""
+
+    above: Bound
+    count: Count
+
+
+class LowGroup(Section):
+    """``survey.groups.low``: grasps the network rates below ``below``."""
+
+    below: Bound
+    count: Count
+
+
+class MiddleGroup(Section):
+    """``survey.groups.middle``: grasps in between."""
+
+    count: Count
+
+
+class SurveyGroups(Section):
+    """``survey.groups``: the expert plan's groups and the duplicates drawn from each."""
+
+    high: HighGroup
+    low: LowGroup
+    middle: MiddleGroup
+    duplicates_per_group: Count
+
+
+class SurveySettings(Section):
+    """``survey``: the plan, the web app, the rater files and the survey's tables."""
+
+    enabled: bool
+    kind: Literal[KINDS]  # type: ignore[valid-type]
+    name: Annotated[str, AfterValidator(_folder_name)]
+    objects: Annotated[list[str], Field(min_length=1)] | None
+    per_object: Annotated[int, Field(ge=1)]
+    seed: Count
+    predictions: NonEmpty
+    groups: SurveyGroups
+    out_dir: NonEmpty
+    db: NonEmpty
+    host: NonEmpty
+    port: Annotated[int, Field(ge=1)]
+    raters: list[str] | str
+    tables_dir: NonEmpty
+    figures_dir: NonEmpty
+    dpi: Annotated[int, Field(ge=1)]
+
+    @model_validator(mode="after")
+    def _groups_fit(self) -> SurveySettings:
+        """The groups' bounds in order, and an expert plan's groups filling ``per_object``."""
+        g = self.groups
+        if not g.low.below < g.high.above:
+            raise UserError(f"survey.groups: low.below={g.low.below} must be under "
+                            f"high.above={g.high.above}")
+        counts = g.high.count + g.low.count + g.middle.count
+        dup = g.duplicates_per_group
+        if self.kind == "expert" and counts + 3 * dup != self.per_object:
+            raise UserError(f"survey.per_object={self.per_object}: the expert plan's groups add up "
+                            f"to {counts} + 3 x {dup} duplicates = {counts + 3 * dup}")
+        return self
+
+
+def merged(section: dict | None) -> dict:
+    """``section`` over the defaults of ``config/survey/default.yaml`` (nested mappings merged key
+    by key): the Python API's partial sections."""
+    from icrcage.config import merge_defaults, section_defaults
+
+    return merge_defaults(section_defaults("survey"), section)
+
+
+def check_section(section: dict | None) -> dict:
+    """The merged section (``raters`` as a list); UserError (one line) for an impossible value."""
+    s = merged(section)
+    SurveySettings.check(s, "survey")
     raters = s["raters"]
-    if isinstance(raters, str):
-        raters = [raters]
-    if not isinstance(raters, (list, tuple)) or not all(isinstance(r, str) for r in raters):
-        raise UserError(f"survey.raters={s['raters']!r}: expected a list of label files or folders")
-    s["raters"] = list(raters)
+    s["raters"] = [raters] if isinstance(raters, str) else list(raters)
     return s
 
 
