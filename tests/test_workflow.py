@@ -132,7 +132,7 @@ def test_quick_dag_and_sweeps():
 
 
 @pytest.mark.parametrize("overrides,message", [
-    ("icr.thetas=[10,95]", "icr.thetas: theta=95 is outside (0, 90) degrees"),
+    ("icr.thetas=[10,95]", "icr.thetas.1=95: outside (0, 90) degrees"),
     ("icr.figure_theta=15", "icr.figure_theta=15: must be one of icr.thetas=[10, 20]"),
     ("learn.folds=1", "learn.folds=1: must be an integer >= 2"),
     ("learn.predict.fallback=maybe", "learn.predict.fallback='maybe': expected true or false"),
