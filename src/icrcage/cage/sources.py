@@ -21,7 +21,7 @@ def object_sources(features: dict | None) -> dict[str, str]:
     (the known object's YAML file, the silhouette's image file, or ``skimage.data.<name>``)."""
     from icrcage.grasp2d.objects import objects_dir
     from icrcage.grasp2d.silhouettes import silhouette_sources
-    from icrcage.grasp2d.stage import merged, object_names
+    from icrcage.grasp2d.settings import merged, object_names
 
     f = merged(features)
     object_names(f)  # names unique across known objects and silhouettes (UserError otherwise)
@@ -42,7 +42,7 @@ def check_objects(names: list[str], features: dict | None) -> None:
 def require_object(name: str, features: dict | None) -> None:
     """UserError (one line) when the feature table has no object called ``name`` (a known object
     is found without listing the silhouettes' folders)."""
-    from icrcage.grasp2d.stage import merged
+    from icrcage.grasp2d.settings import merged
 
     if name in (merged(features)["known"] or []):
         return
@@ -54,7 +54,7 @@ def require_object(name: str, features: dict | None) -> None:
 
 def is_silhouette(name: str, features: dict | None) -> bool:
     """Whether ``name`` is one of the feature table's silhouettes (not a known polygon)."""
-    from icrcage.grasp2d.stage import merged
+    from icrcage.grasp2d.settings import merged
 
     return name not in (merged(features)["known"] or []) and name in object_sources(features)
 
@@ -71,7 +71,7 @@ def load_object(name: str, features: dict | None):
     it. UserError (one line) when the feature table has no such object."""
     from icrcage.grasp2d.objects import load_known
     from icrcage.grasp2d.silhouettes import silhouette_object, silhouette_sources
-    from icrcage.grasp2d.stage import merged
+    from icrcage.grasp2d.settings import merged
 
     f = merged(features)
     if name in (f["known"] or []):
@@ -89,7 +89,7 @@ def job_overrides(section: dict, features: dict | None, name: str) -> list[str]:
     ``features.silhouettes`` section that builds its polygon (no known objects). Only what the
     job depends on, so that Snakemake reruns the jobs a change concerns."""
     from icrcage import config as icfg
-    from icrcage.grasp2d.stage import merged
+    from icrcage.grasp2d.settings import merged
 
     f = merged(features)
     out = icfg.to_overrides("cage", {k: v for k, v in section.items() if k != "objects"})

@@ -14,6 +14,7 @@ from typing import Annotated, Literal
 from pydantic import AfterValidator, BeforeValidator, Field
 from typing_extensions import NotRequired, TypedDict
 
+from icrcage.errors import UserError
 from icrcage.schema import Section
 
 #: The label dataset of the physics stage (its tables' ``label`` -> column ``label_D_P``).
@@ -149,3 +150,28 @@ def check_section(section: dict | None) -> dict:
     s = merged(section)
     FeaturesSettings.check(s, "features")
     return s
+
+
+def object_names(section: dict | None) -> list[str]:
+    """Every object of the table, known then unknown, without reading any image (cheap; here,
+    not in :mod:`.stage`, so that the other stages' settings list the objects without importing
+    the stage)."""
+    from icrcage.names import check_object_name
+
+    from .silhouettes import silhouette_sources
+
+    section = merged(section)
+    names = [check_object_name(str(n), "features.known") for n in section["known"] or []]
+    names += [check_object_name(name, source)
+              for name, source, _ in silhouette_sources(section["silhouettes"])]
+    check_unique(names)
+    return names
+
+
+def check_unique(names: list[str]) -> None:
+    """UserError naming the first object name given twice."""
+    seen = set()
+    for name in names:
+        if name in seen:
+            raise UserError(f"{name}: two objects have this name (rename a silhouette file)")
+        seen.add(name)

@@ -32,7 +32,8 @@ from .contacts import Contacts, contact_points, grasp_pairs
 from .features import FEATURES, FeatureSettings, compute_features
 from .labels import SYNTHETIC, THESIS_DS, ds_report, label_column, read_label_files, synthetic_labels
 from .objects import Object2D, load_known
-from .settings import PHYSICS_DATASET, check_section, merged
+from .settings import (  # noqa: F401 - object_names re-exported
+    PHYSICS_DATASET, check_section, check_unique, merged, object_names)
 
 log = logging.getLogger("icrcage.grasp2d")
 
@@ -53,28 +54,6 @@ def _contact_settings(section: dict) -> tuple[int, float]:
 # objects
 
 
-def object_names(section: dict | None) -> list[str]:
-    """Every object of the table, known then unknown, without reading any image (cheap)."""
-    from .silhouettes import silhouette_sources
-
-    from icrcage.names import check_object_name
-
-    section = merged(section)
-    names = [check_object_name(str(n), "features.known") for n in section["known"] or []]
-    names += [check_object_name(name, source)
-              for name, source, _ in silhouette_sources(section["silhouettes"])]
-    _check_unique(names)
-    return names
-
-
-def _check_unique(names: list[str]) -> None:
-    seen = set()
-    for name in names:
-        if name in seen:
-            raise UserError(f"{name}: two objects have this name (rename a silhouette file)")
-        seen.add(name)
-
-
 def load_objects(section: dict) -> list[Object2D]:
     """The known polygons and the unknown silhouettes of a (merged) section, in table order."""
     from .silhouettes import load_silhouettes
@@ -82,7 +61,7 @@ def load_objects(section: dict) -> list[Object2D]:
     known = load_known(section["known"] or [])
     unknown = load_silhouettes(section["silhouettes"])
     objects = known + unknown
-    _check_unique([o.name for o in objects])
+    check_unique([o.name for o in objects])
     if not objects:
         raise UserError("features: no objects (features.known and features.silhouettes are empty)")
     return objects

@@ -146,7 +146,7 @@ def model_settings(section: dict, radius: float, theta_deg: float = 20.0):
 
 def object_names(section: dict | None, features: dict | None = None) -> list[str]:
     """The objects of the stage: ``physics.objects``, else every object of the feature table."""
-    from icrcage.grasp2d.stage import object_names as feature_objects
+    from icrcage.grasp2d.settings import object_names as feature_objects
 
     s = merged(section)
     if s["objects"] is not None:
@@ -194,7 +194,7 @@ def job_overrides(section: dict, features: dict | None, name: str) -> list[str]:
     the silhouettes' section), so that Snakemake reruns exactly the jobs a change concerns."""
     from icrcage import config as icfg
     from icrcage.cage.sources import source_overrides
-    from icrcage.grasp2d.stage import merged as features_merged
+    from icrcage.grasp2d.settings import merged as features_merged
 
     f = features_merged(features)
     unused = ("objects", "enabled", "tables_dir", "correlations")  # not read by an object's job
