@@ -94,7 +94,13 @@ def test_usage(capsys):
 # ---- key=value forms (one CLI style, issue 17) ----------------------------------------------
 
 
-def test_tables_key_value_form_equals_the_flags(tmp_path, capsys):
+@pytest.fixture
+def no_tracking(monkeypatch):
+    """No MLflow runs: these tests are about which files the forms read and write."""
+    monkeypatch.setenv("ICRCAGE_TRACKING", "0")
+
+
+def test_tables_key_value_form_equals_the_flags(tmp_path, capsys, no_tracking):
     """`icrcage tables icr.out_dir=S report.tables_dir=O` writes what `--summaries S --out O`
     writes; the key form checks the triangle counts against mesh.out_dir when it exists."""
     from icrcage.mesh.io import write_ply
@@ -125,7 +131,7 @@ def test_tables_key_value_form_equals_the_flags(tmp_path, capsys):
     (["--bogus"], "--bogus"),
     (["object=sphere_s"], "object"),  # a key of figures, not of tables
 ])
-def test_tables_bad_key_is_one_error_line(tmp_path, capsys, args, message):
+def test_tables_bad_key_is_one_error_line(tmp_path, capsys, no_tracking, args, message):
     root = tmp_path / "icr"
     write_summary(root, "sphere_s", 20, "reference-t1")
     out = tmp_path / "o"
@@ -135,7 +141,7 @@ def test_tables_bad_key_is_one_error_line(tmp_path, capsys, args, message):
     assert not out.exists()
 
 
-def test_figures_key_value_form_equals_the_flags(tmp_path, capsys):
+def test_figures_key_value_form_equals_the_flags(tmp_path, capsys, no_tracking):
     """`icrcage figures object=NAME` finds mesh.out_dir/NAME.ply and the main variant's ICR folder
     at icr.figure_theta under icr.out_dir, draws into report.figures_dir: the same PNGs as the
     flags naming those files; --mesh with more than one object is refused."""
