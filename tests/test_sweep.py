@@ -144,6 +144,8 @@ def test_stage_hashes_follow_what_each_stage_reads():
     assert changed("icr.figure_theta", 10) == {"report"}
     assert changed("cage.objects", ["circle"]) == set()  # only which jobs run
     assert changed("features.out_dir", "elsewhere") == set()  # the folders are not hashed
+    assert changed("icr.out_dir", "elsewhere") == set()  # nor the CLIs' own defaults
+    assert changed("report.tables_dir", "elsewhere") == changed("report.figures_dir", "x") == set()
     assert p.hashes == base
     # the folders the stage CLIs write to move with the hash; the plain defaults are the layout
     assert f"++learn.tables_dir={p.folders['learn']}/tables" in p.dir_overrides()
