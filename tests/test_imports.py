@@ -27,15 +27,10 @@ PACKAGE = "icrcage"
 # Function-level imports that close a cycle today and are tolerated, as (importer, imported).
 # config.validate dispatches to each stage's own check_section through lazy imports, while those stage modules import config at call time:
 # the core depends on the stages. Inverting that is the typed-schema work of issue 17, not done
-# yet. grasp2d.stage reads the physics stage's dataset name while physics.settings reads the
-# feature stage's objects. Each edge listed must still exist, so the list cannot go stale; any
-# other cycle fails the test.
+# yet. Each edge listed must still exist, so the list cannot go stale; any other cycle fails
+# the test.
 KNOWN_LAZY_EDGES: set[tuple[str, str]] = {
-    ("icrcage.config", "icrcage.cage.settings"),
-    ("icrcage.config", "icrcage.grasp2d.stage"),
     ("icrcage.config", "icrcage.learn.stage"),
-    ("icrcage.config", "icrcage.physics.settings"),
-    ("icrcage.grasp2d.stage", "icrcage.physics.settings"),
 }
 
 

@@ -344,27 +344,6 @@ def validate(cfg: Mapping[str, Any], schemas: Mapping[str, Any] | None = None) -
             raise UserError(f"config: section {name!r} is missing")
         schema.check(cfg[name], name)
     # TODO(schemas): the checks below move into the stages' schemas, section by section
-    features = cfg.get("features")
-    if isinstance(features, Mapping):
-        # The 2D feature stage checks its own keys (numpy only; no geometry library imported).
-        from icrcage.grasp2d.stage import check_section
-
-        check_section(dict(features))
-
-    cage = cfg.get("cage")
-    if isinstance(cage, Mapping) and cage.get("enabled", False):
-        # The partial-cage stage checks its own keys (no numba, OMPL or pymunk imported).
-        from icrcage.cage.settings import check_section as check_cage
-
-        check_cage(dict(cage))
-
-    physics = cfg.get("physics")
-    if isinstance(physics, Mapping):
-        # The physics-label stage checks its own keys (no pymunk imported).
-        from icrcage.physics.settings import check_section as check_physics
-
-        check_physics(dict(physics))
-
     learn = cfg.get("learn")
     if isinstance(learn, Mapping) and learn.get("enabled", False):
         # The learning stage checks its own keys (no torch imported).

@@ -12,8 +12,11 @@ import os
 from collections.abc import Iterable
 
 from icrcage import config
+from icrcage.cage.settings import CageSettings
+from icrcage.grasp2d.settings import FeaturesSettings
 from icrcage.icr.settings import IcrSettings
 from icrcage.mesh.settings import MeshSettings
+from icrcage.physics.settings import PhysicsSettings
 from icrcage.report.settings import ReportSettings
 from icrcage.survey.settings import SurveySettings
 from icrcage.tracking_settings import TrackingSettings
@@ -25,6 +28,9 @@ SCHEMAS: dict[str, type] = {
     "report": ReportSettings,
     "tracking": TrackingSettings,
     "survey": SurveySettings,
+    "features": FeaturesSettings,
+    "cage": CageSettings,
+    "physics": PhysicsSettings,
 }
 
 
