@@ -1,4 +1,5 @@
-"""Every shell command the README shows (its ```bash blocks) runs, or is checked where it cannot.
+"""Every shell command the README shows (its ```bash blocks) runs, or is checked where it cannot;
+so does every command of the pages the README sends its reference sections to (``GUIDES``).
 
 A command the README shows is a promise; issue 16 found one (``--config overrides="... 'icr.objects=
 [banana,cup]'"``) that stopped with ``No closing quotation``. Here each command of every ```bash
@@ -14,15 +15,17 @@ a new README command needs a check here:
 * the set-up lines of the installation (``python3.11 -m venv``, ``pip install``): they rebuild
   ``.venv``, so only checked to be what ``scripts/bootstrap.sh`` says it runs;
 * ``mlflow server ...`` (needs a PostgreSQL server): every option is one of ``mlflow server``;
+* ``.venv/bin/mlflow ui ...`` (a server until Ctrl-C): every option is one of ``mlflow ui``;
 * ``benchmarks/gpu_check.sh ...`` (network or a GPU): the script exists, is executable, parses
   (``bash -n``) and takes the option shown.
 
 Placeholders become values of this machine: ``<partition>`` -> ``local``, ``/shared/scans`` -> a
-folder holding one small mesh.
+folder holding one small mesh. The exports of one page hold for the commands below them on that page.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import shlex
@@ -36,6 +39,8 @@ from conftest import REPO, copy_workflow, workflow_env
 
 BIN = Path(sys.executable).parent
 PLACEHOLDERS = {"<partition>": "local"}
+#: the README and the pages its sections point to for the commands it no longer shows itself
+GUIDES = ("README.md", "docs/install.md", "docs/cluster.md", "docs/gpu.md")
 
 
 def readme_commands(text: str) -> list[tuple[int, int, str]]:
@@ -62,7 +67,9 @@ def readme_commands(text: str) -> list[tuple[int, int, str]]:
     return out
 
 
-COMMANDS = readme_commands((REPO / "README.md").read_text())
+#: (page, "page:line", command) of every command of the GUIDES
+COMMANDS = [(page, f"{page}:{line}", command) for page in GUIDES
+            for _, line, command in readme_commands((REPO / page).read_text())]
 
 
 def test_the_readme_has_commands_of_every_kind():
@@ -86,6 +93,8 @@ def kind_of(command: str) -> str:
         return "setup"
     if head == "mlflow" and argv[1:2] == ["server"]:
         return "mlflow-server"
+    if head == ".venv/bin/mlflow" and argv[1:2] == ["ui"]:
+        return "mlflow-ui"
     if head == "benchmarks/gpu_check.sh":
         return "gpu-check"
     return "unknown"
@@ -114,17 +123,20 @@ def test_every_readme_command_has_a_check():
 
 
 def test_readme_snakemake_commands_dry_run(tmp_path, scans):
-    """Each snakemake command with -n, in its own workflow copy, with the exports above it; run two
-    at a time (each is mostly the config compose and the DAG)."""
-    env: dict[str, str] = {}
-    runs = []
-    for _, line, command in COMMANDS:
+    """Each snakemake command with -n, in its own workflow copy, with the exports above it on its
+    page (a command shown twice runs once, with the exports of its first page); run two at a time
+    (each is mostly the config compose and the DAG)."""
+    envs: dict[str, dict[str, str]] = {}
+    runs, seen = [], set()
+    for page, line, command in COMMANDS:
+        env = envs.setdefault(page, {})
         if kind_of(command) == "export":
             name, _, value = substituted(command, scans)[1].partition("=")
             env[name] = value
-        elif kind_of(command) == "snakemake":
+        elif kind_of(command) == "snakemake" and command not in seen:
+            seen.add(command)
             argv = substituted(command, scans)
-            work = copy_workflow(tmp_path / f"line{line}")
+            work = copy_workflow(tmp_path / f"run{len(runs)}")
             runs.append((line, command, work, [str(BIN / "snakemake"), "-n", *argv[1:]],
                          workflow_env(**env)))
     assert len(runs) >= 8
@@ -136,7 +148,7 @@ def test_readme_snakemake_commands_dry_run(tmp_path, scans):
 
     with ThreadPoolExecutor(max_workers=2) as pool:
         results = list(pool.map(dry_run, runs))
-    failed = [f"README line {line}: {command}\n{(res.stdout + res.stderr)[-1500:]}"
+    failed = [f"{line}: {command}\n{(res.stdout + res.stderr)[-1500:]}"
               for line, command, res in results
               if res.returncode != 0 or "This was a dry-run" not in res.stdout + res.stderr]
     assert not failed, "\n\n".join(failed)
@@ -152,11 +164,17 @@ def test_readme_icrcage_commands_run(tmp_path, monkeypatch, capsys):
         monkeypatch.delenv(key, raising=False)
     for line, command in commands:
         argv = shlex.split(command)
-        assert cli.main(argv[1:]) == 0, f"README line {line}: {command}\n{capsys.readouterr().err}"
-    # the one it shows: the quick experiment's banana, remeshed to about 3000 triangles
+        assert cli.main(argv[1:]) == 0, f"{line}: {command}\n{capsys.readouterr().err}"
+    # the ones it shows: the quick experiment's banana, remeshed to about 3000 triangles; the
+    # user's mesh and point cloud of data/examples (2000 triangles in the quick experiment), the
+    # ICR of that mesh where the README says it goes
     from icrcage.cluster import ply_faces
 
     assert abs(ply_faces(Path("results/meshes/banana.ply")) - 3000) <= 60
+    for user_object in ("torus", "egg"):
+        assert abs(ply_faces(Path(f"results/meshes/{user_object}.ply")) - 2000) <= 40
+    summary = json.loads(Path("results/icr/torus-example/summary.json").read_text())
+    assert summary["mesh"] == "results/meshes/torus.ply" and summary["best"]["n1"] > 0
 
 
 def test_readme_make_commands_exist_in_the_makefile():
@@ -166,13 +184,13 @@ def test_readme_make_commands_exist_in_the_makefile():
         argv = shlex.split(command)
         res = subprocess.run(["make", "-n", *argv[1:]], cwd=REPO, capture_output=True, text=True,
                              timeout=30)
-        assert res.returncode == 0, f"README line {line}: {command}\n{res.stderr}"
+        assert res.returncode == 0, f"{line}: {command}\n{res.stderr}"
         recipe = res.stdout
-        assert recipe.strip(), f"README line {line}: {command}: empty recipe"
+        assert recipe.strip(), f"{line}: {command}: empty recipe"
         for script in re.findall(r"\b(scripts/[\w./-]+\.sh|benchmarks/[\w./-]+\.py)\b", recipe):
-            assert (REPO / script).is_file(), f"README line {line}: {command}: {script} missing"
+            assert (REPO / script).is_file(), f"{line}: {command}: {script} missing"
         for value in (a.partition("=")[2] for a in argv[1:] if "=" in a):
-            assert value in recipe, f"README line {line}: {command}: {value!r} not passed on"
+            assert value in recipe, f"{line}: {command}: {value!r} not passed on"
 
 
 def test_readme_setup_lines_are_what_the_bootstrap_runs():
@@ -199,6 +217,19 @@ def test_readme_mlflow_server_options_exist():
     for command in commands:
         used = {a for a in shlex.split(command) if a.startswith("--")}
         assert used and used <= options, used - options
+
+
+def test_readme_mlflow_ui_options_exist():
+    from mlflow.cli import cli
+
+    ui = cli.get_command(None, "ui")  # mlflow's alias of `mlflow server`
+    assert ui is not None
+    options = {opt for p in ui.params for opt in p.opts}
+    commands = [c for _, _, c in COMMANDS if kind_of(c) == "mlflow-ui"]
+    assert commands
+    for command in commands:
+        used = {a for a in shlex.split(command) if a.startswith("--")}
+        assert used <= options, used - options
 
 
 def test_readme_gpu_check_commands():
