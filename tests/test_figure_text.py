@@ -143,7 +143,7 @@ def test_best_grasps_figures(tmp_path, checked, square_json, datasets):
 
 def test_learn_figures(tmp_path, checked, square_json):
     from icrcage.learn.compare import class_histogram_figure
-    from icrcage.learn.stage import _unrated_figure
+    from icrcage.learn.figures import _unrated_figure
 
     _unrated_figure(square_json, ["D_S", "D_H"], tmp_path / "unrated.png", 100)
     rng = np.random.default_rng(1)
@@ -224,7 +224,7 @@ def test_cage_figures(tmp_path, checked):
 
 
 def test_loss_figure(tmp_path, checked):
-    from icrcage.learn.stage import loss_figure
+    from icrcage.learn.figures import loss_figure
 
     rng = np.random.default_rng(2)
     results = {name: {"loss_curves": [list(np.sort(rng.random(30))[::-1] + 0.01)

@@ -24,14 +24,10 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src"
 PACKAGE = "icrcage"
 
-# Function-level imports that close a cycle today and are tolerated, as (importer, imported).
-# config.validate dispatches to each stage's own check_section through lazy imports, while those stage modules import config at call time:
-# the core depends on the stages. Inverting that is the typed-schema work of issue 17, not done
-# yet. Each edge listed must still exist, so the list cannot go stale; any other cycle fails
-# the test.
-KNOWN_LAZY_EDGES: set[tuple[str, str]] = {
-    ("icrcage.config", "icrcage.learn.stage"),
-}
+# Function-level imports that close a cycle and are tolerated, as (importer, imported): none
+# since every section is checked by its schema (icrcage.schemas), so config imports no stage.
+# An edge added here must still exist, so the list cannot go stale; any other cycle fails the test.
+KNOWN_LAZY_EDGES: set[tuple[str, str]] = set()
 
 
 def _module_names(src: Path = SRC) -> dict[str, Path]:

@@ -11,7 +11,11 @@ import pandas as pd
 import pytest
 
 from icrcage.errors import UserError
-from icrcage.learn import stage
+from icrcage.learn import settings as learn_settings
+from icrcage.learn.cv import run_cv
+from icrcage.learn.figures import run_figures
+from icrcage.learn.prediction import run_predict
+from icrcage.learn.tables import run_tables
 
 FEATURES8 = ["f_fc", "f_hfc", "f_lm", "f_a", "f_oc", "f_c", "f_is", "f_id"]
 SECTION = {"structures": ["N_t1", "N_t5d"], "best": "N_t5d", "folds": 3, "seed": 0,
@@ -39,29 +43,29 @@ def feature_table(tmp_path_factory):
 
 def test_ablation_drops_exactly_one_feature_per_run(feature_table, tmp_path):
     section = {**SECTION, "out_dir": str(tmp_path)}
-    full = stage.run_cv(section, FEATURES_SECTION, feature_table, "D_S", "N_t5d",
+    full = run_cv(section, FEATURES_SECTION, feature_table, "D_S", "N_t5d",
                         tracking={"enabled": False})
     assert full["features"] == FEATURES8 and full["left_out"] == ["f_pc"]
     assert full["rows"] == 80
-    for f in stage.ablation_features(section, cage_enabled=False):
-        r = stage.run_cv(section, FEATURES_SECTION, feature_table, "D_S", "N_t5d", drop=f,
+    for f in learn_settings.ablation_features(section, cage_enabled=False):
+        r = run_cv(section, FEATURES_SECTION, feature_table, "D_S", "N_t5d", drop=f,
                          tracking={"enabled": False})
         assert r["features"] == [g for g in FEATURES8 if g != f]
         assert set(full["features"]) - set(r["features"]) == {f}
-        folder = stage.cv_dir(section, "D_S", "N_t5d", drop=f)
+        folder = learn_settings.cv_dir(section, "D_S", "N_t5d", drop=f)
         assert folder.name == f"without_{f}"
         assert json.loads((folder / "cv.json").read_text())["drop"] == f
     # f_pc joins the ablation with the cage stage; D_S does not use it, so that run is skipped
-    assert stage.ablation_features(section, cage_enabled=True)[-1] == "f_pc"
-    r = stage.run_cv(section, FEATURES_SECTION, feature_table, "D_S", "N_t5d", drop="f_pc",
+    assert learn_settings.ablation_features(section, cage_enabled=True)[-1] == "f_pc"
+    r = run_cv(section, FEATURES_SECTION, feature_table, "D_S", "N_t5d", drop="f_pc",
                      tracking={"enabled": False})
     assert "skipped" in r
 
 
 def test_same_seed_same_metrics_and_out_of_fold_predictions(feature_table, tmp_path):
-    a = stage.run_cv({**SECTION, "out_dir": str(tmp_path / "a")}, FEATURES_SECTION, feature_table,
+    a = run_cv({**SECTION, "out_dir": str(tmp_path / "a")}, FEATURES_SECTION, feature_table,
                      "D_S", "N_t1", tracking={"enabled": False})
-    b = stage.run_cv({**SECTION, "out_dir": str(tmp_path / "b")}, FEATURES_SECTION, feature_table,
+    b = run_cv({**SECTION, "out_dir": str(tmp_path / "b")}, FEATURES_SECTION, feature_table,
                      "D_S", "N_t1", tracking={"enabled": False})
     assert a["summary"] == b["summary"] and a["per_fold"][0]["rmse"] == b["per_fold"][0]["rmse"]
     oof = pd.read_parquet(tmp_path / "a" / "cv" / "D_S" / "N_t1" / "oof.parquet")
@@ -74,16 +78,20 @@ def test_tables_beside_published_values(feature_table, tmp_path):
                "figures_dir": str(tmp_path / "f"), "ablation": {"enabled": True, "features": ["f_lm"]}}
     off = {"enabled": False}
     for s in SECTION["structures"]:
-        stage.run_cv(section, FEATURES_SECTION, feature_table, "D_S", s, tracking=off)
-    stage.run_cv(section, FEATURES_SECTION, feature_table, "D_S", "N_t5d", drop="f_lm", tracking=off)
-    stage.run_predict(section, FEATURES_SECTION, feature_table, "D_S", tracking=off)
-    written = stage.run_tables(section, FEATURES_SECTION, feature_table, tracking=off)
+        run_cv(section, FEATURES_SECTION, feature_table, "D_S", s, tracking=off)
+    run_cv(section, FEATURES_SECTION, feature_table, "D_S", "N_t5d", drop="f_lm", tracking=off)
+    run_predict(section, FEATURES_SECTION, feature_table, "D_S", tracking=off)
+    written = run_tables(section, FEATURES_SECTION, feature_table, tracking=off)
     names = sorted(p.name for p in written)
     assert names == sorted(["table6.csv", "table6.md", "table7.csv", "table7.md", "table11.csv",
-                            "table11.md", "compare_D_S_vs_P_D_S.csv", "compare_D_S_vs_P_D_S.md",
-                            "fig18_training_loss.png", "fig17_class_histogram.png"])
-    assert sorted(str(p) for p in written if p.suffix != ".png") == sorted(
-        stage.table_files(section, FEATURES_SECTION))
+                            "table11.md", "compare_D_S_vs_P_D_S.csv", "compare_D_S_vs_P_D_S.md"])
+    assert sorted(str(p) for p in written) == sorted(
+        learn_settings.table_files(section, FEATURES_SECTION))
+    # the figures step draws Figures 17 and 18 (no object: no best-grasp figure)
+    drawn = run_figures(section, FEATURES_SECTION, feature_table, [], tmp_path / "objects",
+                        tracking=off)
+    assert sorted(map(str, drawn)) == sorted(learn_settings.figure_files(section, [])["summary"])
+    assert all(p.is_file() for p in drawn)
     t6 = pd.read_csv(tmp_path / "t" / "table6.csv")
     assert t6.loc[t6.network == "N_t1", "published_correlation"].item() == pytest.approx(0.951281)
     t11 = pd.read_csv(tmp_path / "t" / "table11.csv")
@@ -115,14 +123,14 @@ def test_grasps_lacking_f_pc_are_rated_by_a_network_without_it(tmp_path, caplog)
     t.to_parquet(path)
     section = {**SECTION, "out_dir": str(tmp_path / "learn")}
     off = {"enabled": False}
-    stage.run_predict(section, FEATURES_SECTION, path, "D_S", tracking=off)
+    run_predict(section, FEATURES_SECTION, path, "D_S", tracking=off)
     pred = pd.read_parquet(tmp_path / "learn" / "predictions" / "D_S.parquet")
     known, unknown = pred["object"] == "a", pred["object"] == "u"
     assert pred["prediction"].between(0, 1).all()
     assert set(pred.loc[known, "missing"]) == {""} and set(pred.loc[unknown, "missing"]) == {"f_pc"}
     models = torch_load(tmp_path / "learn" / "models" / "D_S.pt")
     assert [m.features_ for m in models] == [FEATURES8 + ["f_pc"], FEATURES8]
-    settings = TrainSettings.from_section(stage.merged(section)["train"])
+    settings = TrainSettings.from_section(learn_settings.merged(section)["train"])
     X = t[FEATURES8].to_numpy()
     alone = GraspQualityRegressor("N_t5d", settings, random_state=0).fit(X[:n_known],
                                                                          t["label_D_S"][:n_known])
@@ -142,7 +150,7 @@ def test_grasps_lacking_f_pc_are_rated_by_a_network_without_it(tmp_path, caplog)
     assert "without" not in titles["a"] and "(network without f_pc)" in titles["u"]
 
     section["predict"] = {"fallback": False}
-    stage.run_predict(section, FEATURES_SECTION, path, "D_S", tracking=off)
+    run_predict(section, FEATURES_SECTION, path, "D_S", tracking=off)
     pred = pd.read_parquet(tmp_path / "learn" / "predictions" / "D_S.parquet")
     assert pred.loc[unknown, "prediction"].isna().all()
     assert set(pred.loc[unknown, "missing"]) == {"f_pc"}
@@ -153,11 +161,14 @@ def test_grasps_lacking_f_pc_are_rated_by_a_network_without_it(tmp_path, caplog)
         (tmp_path / "objects" / f"{name}.json").parent.mkdir(exist_ok=True)
         (tmp_path / "objects" / f"{name}.json").write_text(json.dumps(obj))
     section["figures_dir"] = str(tmp_path / "figures")
+    section["structures"] = ["N_t5d"]  # Figure 18 of the figures step: its CV
+    run_cv(section, FEATURES_SECTION, path, "D_S", "N_t5d", tracking=off)
     caplog.clear()
     with caplog.at_level("WARNING", logger="icrcage.learn"):
-        written = stage.run_figures(section, FEATURES_SECTION, ["a", "u"], tmp_path / "objects",
-                                    tracking=off)
-    assert [p.name for p in written] == ["fig_best_grasps_a.png", "fig_best_grasps_u.png"]
+        written = run_figures(section, FEATURES_SECTION, path, ["a", "u"], tmp_path / "objects",
+                              tracking=off)
+    assert [p.name for p in written] == ["fig18_training_loss.png", "fig17_class_histogram.png",
+                                         "fig_best_grasps_a.png", "fig_best_grasps_u.png"]
     assert all(p.is_file() for p in written)
     warned = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
     assert [m.split(":")[1].strip() for m in warned] == ["u"] and "no panel" in warned[0]
@@ -176,15 +187,20 @@ def torch_load(path):
 
 
 @pytest.mark.parametrize("key,value,message", [
-    ("folds", 1, "learn.folds=1: must be an integer >= 2"),
-    ("best", "N_m20d", "learn.best=N_m20d: must be one of learn.structures"),
-    ("structures", ["N_t7"], "unknown network structure 'N_t7'"),
-    ("threads", 0, "learn.threads=0: must be an integer >= 1"),
-    ("predict", {"fallback": "yes"}, "learn.predict.fallback='yes': expected true or false"),
+    ("folds", 1, "learn.folds=1: input should be greater than or equal to 2"),
+    ("best", "N_m20d", "learn.best='N_m20d': must be one of learn.structures"),
+    ("structures", ["N_t7"], "learn.structures=['N_t7']: unknown network structure 'N_t7'"),
+    ("threads", 0, "learn.threads=0: input should be greater than or equal to 1"),
+    ("predict", {"fallback": "yes"}, "learn.predict.fallback='yes': input should be a valid boolean"),
+    ("seed", True, "learn.seed=True: input should be a valid integer"),
+    ("ablation", {"features": ["lm"]}, "learn.ablation.features=['lm']: expected null or a list of f_"),
+    ("train", {**SECTION["train"], "elite": 6}, "learn.train.elite=6: must be smaller than population=6"),
+    ("figures", {"dpi": 0}, "learn.figures.dpi=0: input should be greater than or equal to 1"),
+    ("colour", "red", "learn.colour: unknown key"),
 ])
 def test_impossible_values_are_one_line_errors(key, value, message):
     with pytest.raises(UserError, match=message.replace("[", r"\[")) as exc:
-        stage.check_section({**SECTION, key: value})
+        learn_settings.check_section({**SECTION, key: value})
     assert "\n" not in str(exc.value)
 
 
@@ -194,7 +210,7 @@ def test_cli_impossible_value_is_one_line(tmp_path):
                          capture_output=True, text=True, cwd=tmp_path, timeout=120)
     assert res.returncode == 2
     assert res.stderr.strip().splitlines()[-1] == (
-        "error: learn.train.iterations=-3: must be an integer >= 0")
+        "error: learn.train.iterations=-3: input should be greater than or equal to 0")
     assert "Traceback" not in res.stderr
     res = subprocess.run([sys.executable, "-m", "icrcage.cli", "learn", "cv", "--dataset", "D_x",
                           "--structure", "N_t1", f"features.out_dir={tmp_path}"],
@@ -223,14 +239,15 @@ def test_user_label_files_and_their_combination(tmp_path):
                "ablation": {"enabled": False, "features": None}}
     off = {"enabled": False}
     for d in ("D_S", "D_a", "D_b", "D_ab"):
-        stage.run_cv(section, feats, path, d, "N_t1", tracking=off)
-        stage.run_predict(section, feats, path, d, tracking=off)
-    stage.run_tables(section, feats, path, tracking=off)
+        run_cv(section, feats, path, d, "N_t1", tracking=off)
+        run_predict(section, feats, path, d, tracking=off)
+    run_tables(section, feats, path, tracking=off)
+    run_figures(section, feats, path, [], tmp_path / "objects", tracking=off)
     t7 = pd.read_csv(tmp_path / "t" / "table7.csv")
     assert list(t7["dataset"]) == ["D_S", "D_a", "D_b", "D_ab"]
     assert list(t7["grasps"]) == [60, 60, 50, 80]  # D_ab: rows 40..119, the union
     assert t7.loc[t7.dataset == "D_ab", "published_correlation"].item() == pytest.approx(0.883716)
-    stems = stage.comparison_stems(section, feats)
+    stems = learn_settings.comparison_stems(section, feats)
     assert stems == ["compare_D_S_vs_D_a", "compare_D_S_vs_D_b", "compare_D_a_vs_D_b",
                      *(f"compare_{d}_vs_P_{d}" for d in ("D_S", "D_a", "D_b", "D_ab"))]
     from icrcage.learn.compare import read_comparison

@@ -57,9 +57,9 @@ def test_model_round_trips_through_bytes():
 
 
 @pytest.mark.parametrize("key,value,match", [
-    ("population", 1, "population=1: must be an integer >= 2"),
+    ("population", 1, "learn.train.population=1: input should be greater than or equal to 2"),
     ("iterations", -1, "iterations=-1"),
-    ("elite", 8, "elite=8: must be smaller than"),
+    ("elite", 8, "learn.train.elite=8: must be smaller than population=8"),
     ("mutation_rate", 2.0, "mutation_rate=2.0"),
     ("dtype", "float16", "dtype='float16'"),
 ])
@@ -178,20 +178,20 @@ def test_defaults_are_read_from_the_yaml(tmp_path, monkeypatch):
     import yaml
 
     from icrcage.config import config_dir
-    from icrcage.learn import stage
+    from icrcage.learn import settings as learn_settings
 
     data = yaml.safe_load((config_dir() / "learn" / "default.yaml").read_text())
     assert asdict(TrainSettings()) == data["train"] and data["train"]["dtype"] == "float32"
-    assert stage.merged({}) == data
+    assert learn_settings.merged({}) == data
     assert data["structures"] == list(STRUCTURES)
     tree = tmp_path / "config"
     shutil.copytree(config_dir(), tree)
     path = tree / "learn" / "default.yaml"
     path.write_text(path.read_text().replace("dtype: float32", "dtype: float64"))
     monkeypatch.setenv("ICRCAGE_CONFIG_DIR", str(tree))
-    assert TrainSettings().dtype == "float64" and stage.merged({})["train"]["dtype"] == "float64"
+    assert TrainSettings().dtype == "float64" and learn_settings.merged({})["train"]["dtype"] == "float64"
     path.unlink()
-    with pytest.raises(UserError, match="default.yaml: missing"):
+    with pytest.raises(UserError, match="unknown learn 'default'"):
         TrainSettings()
 
 

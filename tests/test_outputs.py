@@ -206,7 +206,7 @@ def test_mesh_stage_on_a_full_disk(tmp_path, capsys, disk_full_after, monkeypatc
 
 def test_learn_cv_on_a_full_disk_keeps_the_old_set(tmp_path, disk_full_after):
     """run_cv's cv.json, oof.parquet and models.pt: a failed second run leaves the first's."""
-    from icrcage.learn import stage
+    from icrcage.learn import cv as stage  # run_cv, and cv_dir through settings
 
     rng = np.random.default_rng(0)
     n = 60

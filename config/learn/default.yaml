@@ -2,7 +2,8 @@
 # Reads features.out_dir/features.parquet and features.objects_dir/<object>.json; writes under
 # out_dir (CV results, models, predictions), tables_dir (Tables 6, 7, 11, comparisons) and
 # figures_dir (Figures 17, 18, best grasps). The one source of the section's defaults: the Python API
-# (icrcage.learn.stage.merged, TrainSettings) reads what a caller leaves out from here (icrcage.learn.defaults);
+# (icrcage.learn.settings.merged, TrainSettings, GraspQualityRegressor) reads what a caller leaves out
+# from here (icrcage.config.section_defaults); icrcage.learn.settings.LearnSettings is its schema;
 # see docs/learn.md.
 enabled: true
 structures: [N_t1, N_t3, N_t5, N_t11, N_t5d, N_t10d, N_t20d,    # Table 6, on D_S

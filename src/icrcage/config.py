@@ -343,14 +343,6 @@ def validate(cfg: Mapping[str, Any], schemas: Mapping[str, Any] | None = None) -
         if name not in cfg:
             raise UserError(f"config: section {name!r} is missing")
         schema.check(cfg[name], name)
-    # TODO(schemas): the checks below move into the stages' schemas, section by section
-    learn = cfg.get("learn")
-    if isinstance(learn, Mapping) and learn.get("enabled", False):
-        # The learning stage checks its own keys (no torch imported).
-        from icrcage.learn.stage import check_section as check_learn
-
-        check_learn(dict(learn))
-
 
 
 def validate_dag(cfg: Mapping[str, Any]) -> None:

@@ -15,6 +15,7 @@ from icrcage import config
 from icrcage.cage.settings import CageSettings
 from icrcage.grasp2d.settings import FeaturesSettings
 from icrcage.icr.settings import IcrSettings
+from icrcage.learn.settings import LearnSettings
 from icrcage.mesh.settings import MeshSettings
 from icrcage.physics.settings import PhysicsSettings
 from icrcage.report.settings import ReportSettings
@@ -31,6 +32,7 @@ SCHEMAS: dict[str, type] = {
     "features": FeaturesSettings,
     "cage": CageSettings,
     "physics": PhysicsSettings,
+    "learn": LearnSettings,
 }
 
 

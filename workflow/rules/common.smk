@@ -303,29 +303,30 @@ def physics_overrides(wildcards):
 # ---- learning grasp quality (thesis 4.5): icrcage.learn, rules in learn.smk -----------------
 
 
-from icrcage.learn import stage as learn_stage  # noqa: E402
+from icrcage.learn import datasets as learn_datasets  # noqa: E402
+from icrcage.learn import settings as learn_settings  # noqa: E402
 from icrcage.learn.datasets import SYNTHETIC as LEARN_SYNTHETIC  # noqa: E402
 
 LEARN_ON = bool(LEARN.get("enabled", False))
-LEARN_SECTION = learn_stage.merged(LEARN)
+LEARN_SECTION = learn_settings.merged(LEARN)
 LEARN_DATASETS = (
-    [d.name for d in checked(learn_stage.ds.dataset_list, FEATURES, LEARN_SECTION)]
+    [d.name for d in checked(learn_datasets.dataset_list, FEATURES, LEARN_SECTION)]
     if LEARN_ON
     else []
 )
 LEARN_ABLATION = checked(
-    learn_stage.ablation_features, LEARN_SECTION, bool(CAGE.get("enabled", False))
+    learn_settings.ablation_features, LEARN_SECTION, bool(CAGE.get("enabled", False))
 )
 LEARN_OBJECTS = [Path(f).stem for f in FEATURE_FILES["objects"]]
-LEARN_FIGURES = checked(learn_stage.figure_files, LEARN_SECTION, LEARN_OBJECTS)
+LEARN_FIGURES = checked(learn_settings.figure_files, LEARN_SECTION, LEARN_OBJECTS)
 if LEARN_ON and LEARN_SYNTHETIC not in LEARN_DATASETS:
     stop("learn: Table 6 needs D_S (features.labels.synthetic=true, D_S in learn.datasets)")
 
 
 def learn_cv_files(dataset, structure, drop=None):
     """cv.json, oof.parquet, models.pt of one CV job."""
-    folder = learn_stage.cv_dir(LEARN_SECTION, dataset, structure, drop)
-    return [str(folder / f) for f in learn_stage.CV_FILES]
+    folder = learn_settings.cv_dir(LEARN_SECTION, dataset, structure, drop)
+    return [str(folder / f) for f in learn_settings.CV_FILES]
 
 
 def learn_prediction_files(dataset):
@@ -335,30 +336,30 @@ def learn_prediction_files(dataset):
 
 def learn_tables_inputs():
     """Every CV result the tables merge: the structures on D_S, the best one on each dataset and
-    its ablations, and the final networks' predictions (Figure 17)."""
+    its ablations."""
     s, best = LEARN_SECTION, LEARN_SECTION["best"]
     out = [f for st in s["structures"] for f in learn_cv_files(LEARN_SYNTHETIC, st)]
     for d in LEARN_DATASETS:
         out += learn_cv_files(d, best) if d != LEARN_SYNTHETIC else []
         out += [f for feat in LEARN_ABLATION for f in learn_cv_files(d, best, feat)]
-        out += learn_prediction_files(d)[:1]
     return out
 
 
 def learn_table_files():
-    return learn_stage.table_files(LEARN_SECTION, FEATURES) if LEARN_ON else []
+    return learn_settings.table_files(LEARN_SECTION, FEATURES) if LEARN_ON else []
 
 
 def learn_targets():
     """Files of the learning stage that `rule all` asks for."""
     if not LEARN_ON:
         return []
-    return [*learn_table_files(), *LEARN_FIGURES["tables"], *LEARN_FIGURES["best"]]
+    return [*learn_table_files(), *LEARN_FIGURES["summary"], *LEARN_FIGURES["best"]]
 
 
 def learn_tables_overrides():
-    """The tables read every learn key but the best-grasp drawing settings."""
-    return learn_overrides(*[k for k in LEARN_SECTION if k != "best_grasps"])
+    """The tables read every learn key but the figures' settings."""
+    figure_keys = ("best_grasps", "figures", "figures_dir")
+    return learn_overrides(*[k for k in LEARN_SECTION if k not in figure_keys])
 
 
 def learn_overrides(*keys):

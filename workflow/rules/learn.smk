@@ -1,8 +1,8 @@
 # Learning grasp quality (thesis 4.5): `icrcage learn ...`, one job per (structure, dataset) or fold.
 # learn_cv: k-fold CV of one structure on one dataset; learn_ablation: the best structure without
 # one feature (Table 11); learn_predict: the best structure on all rows of a dataset, predicting
-# every grasp; learn_tables merges the CV results (Tables 6, 7, 11, comparisons, Figures 17-18);
-# learn_figures draws the best grasps per object (Figures 19-40). See docs/learn.md.
+# every grasp; learn_tables merges the CV results (Tables 6, 7, 11, comparisons); learn_figures
+# draws every figure (Figures 17-18 and the best grasps per object, 19-40). See docs/learn.md.
 
 
 # learn_tables only merges small CV results: on a cluster it runs on the submit host.
@@ -91,10 +91,6 @@ rule learn_tables:
             report(f, caption="../report/learn_tables.rst", category="Chapter 4.5")
             for f in learn_table_files()
         ],
-        figures=[
-            report(f, caption="../report/learn_figures.rst", category="Chapter 4.5")
-            for f in LEARN_FIGURES["tables"]
-        ],
     log:
         "results/logs/learn/tables.log",
     params:
@@ -108,9 +104,15 @@ rule learn_tables:
 
 rule learn_figures:
     input:
+        table=FEATURE_FILES["table"][0],
+        cv=[f for st in LEARN_SECTION["structures"] for f in learn_cv_files(LEARN_SYNTHETIC, st)],
         predictions=[learn_prediction_files(d)[0] for d in LEARN_DATASETS],
         objects=FEATURE_FILES["objects"],
     output:
+        summary=[
+            report(f, caption="../report/learn_figures.rst", category="Chapter 4.5")
+            for f in LEARN_FIGURES["summary"]
+        ],
         figures=[
             report(f, caption="../report/learn_best_grasps.rst", category="Chapter 4.5")
             for f in LEARN_FIGURES["best"]
@@ -120,10 +122,10 @@ rule learn_figures:
     params:
         objects=",".join(LEARN_OBJECTS),
         objects_dir=lambda wildcards, input: folder_of(input.objects[0]),
-        config=learn_overrides("best_grasps", "figures", "figures_dir", "out_dir", "datasets",
-                               "combinations"),
+        config=learn_overrides("structures", "best_grasps", "figures", "figures_dir", "out_dir",
+                               "datasets", "combinations"),
     conda:
         "../envs/icrcage.yaml"
     shell:
-        "icrcage learn figures --objects {params.objects:q} --objects-dir {params.objects_dir:q} "
-        "{params.config:q} > {log:q} 2>&1"
+        "icrcage learn figures --table {input.table:q} --objects {params.objects:q} "
+        "--objects-dir {params.objects_dir:q} {params.config:q} > {log:q} 2>&1"

@@ -3,7 +3,7 @@
     icrcage learn cv --dataset D --structure S [--drop F] [--table P] [--out DIR] [KEY=VALUE ...]
     icrcage learn predict --dataset D [--table P] [--out P] [--model-out P] [KEY=VALUE ...]
     icrcage learn tables [--table P] [--cage] [KEY=VALUE ...]
-    icrcage learn figures [--objects-dir DIR] [--objects A,B,...] [KEY=VALUE ...]
+    icrcage learn figures [--table P] [--objects-dir DIR] [--objects A,B,...] [KEY=VALUE ...]
     icrcage learn all [KEY=VALUE ...]        (every step in this process, one after the other)
 
 ``cv``: k-fold cross-validation of one structure (N_t1 ... N_m20d) on one dataset (D_S, a user
@@ -11,9 +11,10 @@ label file's stem, a combination like D_ab), ``--drop f_x`` without one feature 
 cv.json, oof.parquet and models.pt under learn.out_dir/cv/<dataset>/<structure>/ (ablation:
 learn.out_dir/ablation/<dataset>/without_<f>/). ``predict``: the best structure (learn.best)
 trained on all rows of a dataset, predicting every grasp: learn.out_dir/predictions/<dataset>.parquet.
-``tables``: Tables 6, 7, 11 and the comparisons under learn.tables_dir, Figures 17 and 18 under
-learn.figures_dir (``--cage``: f_pc is part of the ablation). ``figures``: the best grasps of every
-object (Figures 19-40). The feature table defaults to features.out_dir/features.parquet.
+``tables``: Tables 6, 7, 11 and the comparisons under learn.tables_dir (``--cage``: f_pc is part
+of the ablation). ``figures``: every figure under learn.figures_dir, Figures 17 (classes) and 18
+(training loss), and the best grasps of every object (Figures 19-40). The feature table defaults
+to features.out_dir/features.parquet.
 
 Every ``KEY=VALUE`` is a Hydra override of the whole tree (``learn.folds=3``,
 ``learn.train.iterations=20``, ``experiment=quick``). A bad input prints one line
@@ -77,15 +78,18 @@ def _run(argv: list[str], log: logging.Logger) -> int:
 
 
 def run(args) -> None:
+    """Run one step (``args.step``) on the tree composed with ``args.overrides``."""
     from icrcage import config
 
     from . import stage
+    from .cv import run_cv
+    from .figures import run_figures
+    from .prediction import run_predict
+    from .tables import run_tables
 
     cfg = compose_tree(args.overrides)
     learn, features = config.stage(cfg, "learn"), config.stage(cfg, "features")
     tracking = cfg.get("tracking")
-    stage.check_section(learn)
-    s = stage.merged(learn)
     table = args.table or str(Path(features.get("out_dir", "results/features")) / "features.parquet")
     objects_dir = args.objects_dir or features.get("objects_dir", "results/objects2d")
     cage = args.cage or bool((cfg.get("cage") or {}).get("enabled", False))
@@ -97,30 +101,16 @@ def run(args) -> None:
         return value
 
     if args.step == "cv":
-        stage.run_cv(learn, features, table, need("dataset"), need("structure"), args.drop,
-                     args.out, tracking)
+        run_cv(learn, features, table, need("dataset"), need("structure"), args.drop, args.out,
+               tracking)
     elif args.step == "predict":
-        stage.run_predict(learn, features, table, need("dataset"), args.out, args.model_out, tracking)
+        run_predict(learn, features, table, need("dataset"), args.out, args.model_out, tracking)
     elif args.step == "tables":
-        stage.run_tables(learn, features, table, cage, tracking)
+        run_tables(learn, features, table, cage, tracking)
     elif args.step == "figures":
-        stage.run_figures(learn, features, _objects(args, features), objects_dir, tracking)
+        run_figures(learn, features, table, _objects(args, features), objects_dir, tracking)
     else:  # all, in this process
-        from .datasets import SYNTHETIC, dataset_list
-
-        sets = [d.name for d in dataset_list(features, s)]
-        if SYNTHETIC in sets:
-            for name in s["structures"]:
-                stage.run_cv(learn, features, table, SYNTHETIC, name, tracking=tracking)
-        for d in sets:
-            if d != SYNTHETIC:
-                stage.run_cv(learn, features, table, d, s["best"], tracking=tracking)
-            for f in stage.ablation_features(learn, cage):
-                stage.run_cv(learn, features, table, d, s["best"], drop=f, tracking=tracking)
-            stage.run_predict(learn, features, table, d, tracking=tracking)
-        stage.run_tables(learn, features, table, cage, tracking)
-        if s["figures"]["enabled"]:
-            stage.run_figures(learn, features, _objects(args, features), objects_dir, tracking)
+        stage.run_all(learn, features, table, _objects(args, features), objects_dir, cage, tracking)
 
 
 def _objects(args, features) -> list[str]:

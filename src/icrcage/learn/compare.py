@@ -33,7 +33,9 @@ class's survey value (0, 0.25, …, 1), which is how the thesis computed the RMS
 
 :func:`write_comparison` writes one comparison as ``<stem>.csv`` (tidy, see
 :data:`CSV_COLUMNS`) and ``<stem>.md``; :func:`read_comparison` reads the CSV back.
-:func:`class_histogram_figure` draws Figure 17.
+:func:`class_histogram_figure` draws Figure 17. :func:`write_comparisons` writes every
+comparison of the ``tables`` step: each pair of label sources, and each dataset against its
+out-of-fold predictions.
 """
 
 from __future__ import annotations
@@ -46,6 +48,9 @@ import numpy as np
 import pandas as pd
 
 from icrcage.errors import UserError
+
+from . import datasets as ds
+from .settings import cv_dir, merged
 
 #: The five quality classes of Figure 17, worst to best; class ``k`` is ``CLASSES[k]``.
 CLASSES = ("worst", "bad", "mediocre", "good", "best")
@@ -306,3 +311,48 @@ def class_histogram_figure(sources: Mapping[str, np.ndarray], path, dpi: int = 1
                           "numbers: counts)", fontsize=9)
     fig.tight_layout()
     return save_png(fig, Path(path), dpi)
+
+
+def label_sources(table, features: dict, section: dict) -> dict[str, np.ndarray]:
+    """Each plain label source of the feature table (D_S, D_P, each user file): its (n,) float64
+    labels, NaN where it does not label a grasp."""
+    plain = ds.dataset_list(features, {**merged(section), "datasets": None, "combinations": False})
+    return {d.name: table[d.columns[0]].to_numpy(dtype=np.float64) for d in plain}
+
+
+def write_comparisons(section: dict, features: dict, table, out_dir) -> list[Path]:
+    """Tables 3–5 / 8–10 style comparisons: every pair of label sources on their common grasps,
+    and each dataset's labels against its out-of-fold predictions (P_<dataset>)."""
+    from icrcage.outputs import atomic_write
+
+    s = merged(section)
+    sources = label_sources(table, features, s)
+    written = []
+    names = list(sources)
+    for k, a in enumerate(names):
+        for b in names[k + 1:]:
+            stem = f"compare_{a}_vs_{b}"
+            common = np.isfinite(sources[a]) & np.isfinite(sources[b])
+            if not common.any():
+                # the tidy layout of write_comparison, with only the count (0) in it
+                frame = pd.DataFrame({"source_a": [a], "source_b": [b], "kind": ["summary"],
+                                      "row": ["all"], "column": ["n"], "value": [0.0]})
+                atomic_write(Path(out_dir) / f"{stem}.csv", frame.to_csv(index=False, lineterminator="\n"))
+                atomic_write(Path(out_dir) / f"{stem}.md",
+                             f"# {a} vs {b}\n\nNo common labelled grasps.\n")
+                written += [Path(out_dir) / f"{stem}.csv", Path(out_dir) / f"{stem}.md"]
+                continue
+            res = compare_sources(sources[a], sources[b], a, b)
+            written += write_comparison(res, out_dir, stem, title=f"{a} (rows) vs {b} (columns): "
+                                        f"{res['n']} common grasps")
+    wanted = s["compare"]["datasets"]
+    for d in ds.dataset_list(features, s):
+        if wanted is not None and d.name not in wanted:
+            continue
+        oof = pd.read_parquet(cv_dir(s, d.name, s["best"]) / "oof.parquet")
+        res = compare_sources(oof["label"].to_numpy(), oof["prediction"].to_numpy(), d.name,
+                              f"P_{d.name}")
+        written += write_comparison(
+            res, out_dir, f"compare_{d.name}_vs_P_{d.name}",
+            title=f"{d.name} labels (rows) vs out-of-fold predictions of {s['best']} (columns)")
+    return written

@@ -14,20 +14,28 @@ Metrics of a fold, on its test rows (:func:`fold_metrics`):
   compares with the thesis's "loss" column (docs/learn.md says why);
 * ``correlation``: Pearson's r of prediction and label (``scipy.stats.pearsonr``).
 
-:func:`summarize` gives the mean and the standard deviation over the folds.
+:func:`summarize` gives the mean and the standard deviation over the folds. :func:`run_cv` is the
+stage's ``cv`` step (one Snakemake job): one dataset of the feature table, its files and its
+MLflow runs (one nested run per fold).
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
 from icrcage.errors import UserError
 
-from .train import GraspQualityRegressor, TrainSettings
+from . import datasets as ds
+from .files import models_bytes, parquet_bytes
+from .networks import structure
+from .settings import CV_FILES, check_section, cv_dir
+from .train import GraspQualityRegressor, TrainSettings, set_torch_threads
 
 log = logging.getLogger("icrcage.learn")
 
@@ -129,3 +137,89 @@ def cross_validate(X, y, structure: str, settings: TrainSettings, n_splits: int,
             on_fold(k, model, metrics)
     return {"fold": fold, "prediction": prediction, "folds": per_fold, "loss_curves": curves,
             "models": models, "summary": summarize(per_fold)}
+
+
+def run_cv(section: dict, features: dict, table_path, dataset: str, structure_name: str,
+           drop: str | None = None, out: str | Path | None = None,
+           tracking: dict | None = None) -> dict:
+    """The ``cv`` step: k-fold CV of one structure on one dataset (without ``drop``) of the
+    feature table at ``table_path``; writes :data:`.settings.CV_FILES` under ``out`` (default
+    :func:`.settings.cv_dir`) and returns what cv.json holds."""
+    import pandas as pd
+
+    from icrcage.outputs import atomic_write, output_set
+    from icrcage.tracking import child_run, stage_run
+
+    s = check_section(section)
+    structure(structure_name)
+    settings = TrainSettings.from_section(s["train"])
+    out = Path(out) if out is not None else cv_dir(s, dataset, structure_name, drop)
+    set_torch_threads(s["threads"])
+    table = ds.read_table(table_path)
+    d, rows, cols, left_out, X, y = ds.dataset_matrix(table, features, s, dataset, drop)
+    params = {"structure": structure_name, "dataset": dataset, "sources": list(d.sources),
+              "drop": drop or "", "folds": s["folds"], "seed": s["seed"], "threads": s["threads"],
+              "train": s["train"], "rows": len(rows)}
+    tags = {"icrcage.learn.step": "ablation" if drop else "cv", "icrcage.learn.dataset": dataset,
+            "icrcage.learn.structure": structure_name}
+    name = f"cv {structure_name} {dataset}" + (f" without {drop}" if drop else "")
+    with stage_run("learn", params=params, tracking=tracking, run_name=name, tags=tags) as run:
+        if X is None:
+            # the dataset does not use this feature (NaN on its rows): nothing to remove
+            result = {"dataset": dataset, "structure": structure_name, "drop": drop,
+                      "skipped": f"{drop} is not among the features of {dataset}",
+                      "features": cols, "left_out": left_out}
+            with output_set():  # cv.json last: the set's marker
+                atomic_write(out / "oof.parquet", parquet_bytes(pd.DataFrame(
+                    {"object": [], "i": [], "j": [], "label": [], "fold": [], "prediction": []})))
+                atomic_write(out / "models.pt", models_bytes([], cols))
+                atomic_write(out / "cv.json", json.dumps(result, indent=1))
+            log.info("learn: %s: skipped (%s)", name, result["skipped"])
+            for f in CV_FILES:
+                run.log_artifact(out / f)
+            return result
+        log.info("learn: %s: %d rows, features %s", name, len(rows), ", ".join(cols))
+        from icrcage.progress import Progress
+
+        folds_done = Progress(log, f"learn: {name}", s["folds"], "folds", every_s=0)
+
+        def on_fold(k, model, metrics):
+            folds_done.update(k + 1)  # one line per fold (each trains a network): rate and ETA
+            fold_params = {**params, "fold": k, "random_state": s["seed"] + k}
+            with child_run(run, f"{name} fold {k}", params=fold_params,
+                           tags={**tags, "icrcage.stage": "learn.fold"}) as fold_run:
+                fold_run.log_history("train_rmse", model.loss_curve_)
+                fold_run.log_history("evolution_rmse", model.generation_loss_)
+                # train_rmse is the last point of its history; fold is a parameter
+                fold_run.log_metrics({k: v for k, v in metrics.items()
+                                      if k not in ("train_rmse", "fold")})
+                if fold_run.active:
+                    import tempfile
+
+                    with tempfile.TemporaryDirectory() as tmp:
+                        path = Path(tmp) / f"model_fold{k}.pt"
+                        path.write_bytes(model.to_bytes(cols))
+                        fold_run.log_artifact(path, "model")
+
+        res = cross_validate(X, y, structure_name, settings, s["folds"], s["seed"], on_fold=on_fold)
+        sub = table.iloc[rows]
+        oof = pd.DataFrame({"object": sub["object"].to_numpy(), "i": sub["i"].to_numpy(),
+                            "j": sub["j"].to_numpy(), "label": y, "fold": res["fold"],
+                            "prediction": res["prediction"]})
+        result = {"dataset": dataset, "sources": list(d.sources), "structure": structure_name,
+                  "drop": drop, "features": cols, "left_out": left_out, "rows": len(rows),
+                  "folds": s["folds"], "seed": s["seed"], "train": s["train"],
+                  "label_range": [float(y.min()), float(y.max())],
+                  "summary": res["summary"], "per_fold": res["folds"],
+                  "loss_curves": res["loss_curves"]}
+        with output_set():  # cv.json last: the set's marker
+            atomic_write(out / "oof.parquet", parquet_bytes(oof))
+            atomic_write(out / "models.pt", models_bytes(res["models"], cols))
+            atomic_write(out / "cv.json", json.dumps(result, indent=1, allow_nan=True))
+        run.log_metrics(res["summary"])
+        for f in CV_FILES:
+            run.log_artifact(out / f)
+        sm = res["summary"]
+        log.info("learn: %s: mean test rmse %.4f (sd %.4f), r %.4f (sd %.4f)", name,
+                 sm["rmse_mean"], sm["rmse_std"], sm["correlation_mean"], sm["correlation_std"])
+    return result

@@ -11,6 +11,9 @@ label source, or a combination of several user label files like the thesis's D_a
 Combination names: when every file stem is ``D_<one letter>`` the thesis's ``D_`` + letters
 (``D_a`` + ``D_b`` -> ``D_ab``), else the stems joined by ``+``.
 
+:func:`read_table` reads the feature table and :func:`dataset_matrix` gives one dataset's rows,
+features and labels as arrays.
+
 Feature selection: a dataset uses the ``f_*`` columns that have no NaN on its rows
 (:func:`select_features`); the others are left out and logged — so ``f_pc`` (partial cage) enters
 exactly when the cage stage computed it for every row of the dataset.
@@ -156,3 +159,35 @@ def select_features(table, rows: np.ndarray, name: str = "") -> tuple[list[str],
     if not used:
         raise UserError(f"dataset {name}: no feature column is complete on its rows")
     return used, left_out
+
+
+def read_table(path):
+    """The feature table (features.parquet); UserError when it is missing or unreadable."""
+    import pandas as pd
+
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"{path}: no feature table (run `icrcage features` first)")
+    try:
+        return pd.read_parquet(path)
+    except Exception as exc:  # pyarrow's many error types: one line
+        raise UserError(f"{path}: cannot read the feature table ({type(exc).__name__}: {exc})") from None
+
+
+def dataset_matrix(table, features: dict, section: dict, dataset: str, drop: str | None = None):
+    """One dataset of the feature table, for a ``learn`` ``section`` (defaults merged in).
+
+    Returns ``(dataset, rows, features used, features left out, X, y)``: rows (m,) int64 of the
+    table, X (m, n_features) float64 of the used features without ``drop`` (None when the
+    dataset does not use ``drop``: nothing to remove), y (m,) float64 labels.
+    """
+    d = find_dataset(features, section, dataset)
+    rows, y = dataset_rows(table, d)
+    used, left_out = select_features(table, rows, d.name)
+    if drop is not None and drop not in used:
+        return d, rows, used, left_out, None, y
+    cols = [c for c in used if c != drop]
+    if not cols:
+        raise UserError(f"dataset {dataset}: no feature left after removing {drop}")
+    X = table[cols].to_numpy(dtype=np.float64)[rows]
+    return d, rows, cols, left_out, X, y

@@ -37,18 +37,23 @@ from sklearn.base import BaseEstimator, RegressorMixin
 from icrcage.errors import UserError
 
 from . import networks
-from .defaults import train_default
 
 
 def _from_yaml(key: str):
     """A field whose default is ``learn.train.<key>`` of config/learn/default.yaml."""
-    return field(default_factory=lambda: train_default(key))
+    def read():
+        from icrcage.config import section_defaults
+
+        return section_defaults("learn")["train"][key]
+
+    return field(default_factory=read)
 
 
 @dataclass
 class TrainSettings:
     """The training parameters (config ``learn.train``). A field left out takes its value from
-    config/learn/default.yaml (:mod:`.defaults`), the only place the defaults are written."""
+    config/learn/default.yaml (:func:`icrcage.config.section_defaults`), the only place the
+    defaults are written; :class:`.settings.TrainSection` holds their types and ranges."""
 
     generations: int = _from_yaml("generations")
     population: int = _from_yaml("population")
@@ -62,35 +67,14 @@ class TrainSettings:
     dtype: str = _from_yaml("dtype")
 
     def check(self, prefix: str = "learn.train") -> None:
-        """UserError (one line) for an impossible value."""
-        def integer(name, low):
-            v = getattr(self, name)
-            if not isinstance(v, int) or isinstance(v, bool) or v < low:
-                raise UserError(f"{prefix}.{name}={v!r}: must be an integer >= {low}")
+        """UserError (one line naming the key) for an impossible value (the section's schema)."""
+        from .settings import TrainSection
 
-        integer("generations", 0)
-        integer("population", 2)
-        integer("elite", 0)
-        integer("tournament", 1)
-        integer("fitness_rows", 1)
-        integer("iterations", 0)
-        integer("history_size", 1)
-        if self.elite >= self.population:
-            raise UserError(f"{prefix}.elite={self.elite}: must be smaller than "
-                            f"{prefix}.population={self.population}")
-        rate = self.mutation_rate
-        if rate is not None and (not isinstance(rate, (int, float)) or isinstance(rate, bool)
-                                 or not 0 <= rate <= 1):
-            raise UserError(f"{prefix}.mutation_rate={rate!r}: must be null or in [0, 1]")
-        std = self.mutation_std
-        if not isinstance(std, (int, float)) or isinstance(std, bool) or not std >= 0 \
-                or not math.isfinite(std):
-            raise UserError(f"{prefix}.mutation_std={std!r}: must be a number >= 0")
-        if self.dtype not in ("float32", "float64"):
-            raise UserError(f"{prefix}.dtype={self.dtype!r}: choose float32 or float64")
+        TrainSection.check(asdict(self), prefix)
 
     @classmethod
     def from_section(cls, section: dict | None, prefix: str = "learn.train") -> TrainSettings:
+        """The settings of ``section`` (a ``learn.train`` mapping; keys left out from the YAML)."""
         section = dict(section or {})
         known = set(cls.__dataclass_fields__)
         unknown = sorted(set(section) - known)
@@ -280,6 +264,13 @@ class GraspQualityRegressor(RegressorMixin, BaseEstimator):
         model.loss_curve_ = d["loss_curve"]
         model.features_ = d["features"]
         return model
+
+
+def set_torch_threads(threads: int) -> None:
+    """Train with ``threads`` torch threads (``learn.threads``; 1 gives bit-identical refits)."""
+    import torch
+
+    torch.set_num_threads(int(threads))
 
 
 def lbfgs_tolerances(dtype) -> tuple[float, float]:

@@ -153,7 +153,8 @@ def run_correlations(section: dict | None, features: dict | None,
                      tracking: dict | None = None) -> list[Path]:
     """Read the feature table, write the table and the two figures (module docs)."""
     from icrcage.grasp2d.stage import merged as features_merged
-    from icrcage.learn.stage import markdown, read_table
+    from icrcage.learn.datasets import read_table
+    from icrcage.learn.tables import markdown
     from icrcage.outputs import atomic_write, output_set
     from icrcage.tracking import stage_run
 

@@ -177,7 +177,7 @@ def run_plan(section: dict, features: dict, table_path, predictions_path=None, o
 
     import pandas as pd
 
-    from icrcage.learn.stage import read_table
+    from icrcage.learn.datasets import read_table
     from icrcage.mesh.io import atomic_write
     from icrcage.tracking import stage_run
 

@@ -145,7 +145,7 @@ def _write_note(out: Path, stem: str, title: str, columns: list[str], note: str)
     """A table with no rows: the CSV's header, and the Markdown's empty table and its one note."""
     import pandas as pd
 
-    from icrcage.learn.stage import write_table
+    from icrcage.learn.tables import write_table
 
     return write_table(pd.DataFrame(columns=columns), out, stem, title, [note])
 
@@ -180,7 +180,8 @@ def write_tables(s: dict, table_path, predictions_path) -> tuple[list[Path], dic
     from icrcage.grasp2d.labels import read_label_files
     from icrcage.learn.compare import (CSV_COLUMNS, class_histogram_figure, compare_sources,
                                        write_comparison)
-    from icrcage.learn.stage import read_table, write_table
+    from icrcage.learn.datasets import read_table
+    from icrcage.learn.tables import write_table
 
     s = check_section(s)
     out, files = Path(s["tables_dir"]), rater_files(s["raters"])
