@@ -26,7 +26,7 @@ bodies' poses in chipmunk's memory (:func:`body_layout`): the same trials as thr
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numba as nb
 import numpy as np
@@ -130,21 +130,33 @@ def body_layout():
     return _LAYOUT["layout"]
 
 
+def _from_yaml(key: str):
+    """A field whose default is ``cage.physics.<key>`` of config/cage/default.yaml."""
+    def read():
+        from .settings import merged
+
+        value = merged({})["physics"][key]
+        return tuple(value) if isinstance(value, list) else value
+
+    return field(default_factory=read)
+
+
 @dataclass(frozen=True)
 class PhysicsSettings:
-    """Parameters of the simulation (config ``cage.physics``)."""
+    """Parameters of the simulation (config ``cage.physics``); a field left out takes its value
+    from config/cage/default.yaml, the only place the defaults are written."""
 
-    trials: int = 8
-    max_steps: int = 400
-    dt: float = 0.02
-    kick_every: int = 10
-    kick_speed: float = 0.5
-    damping: float = 0.9
-    bias: tuple[float, float] = (0.0, 0.0)
-    friction: float = 0.5
-    elasticity: float = 0.2
-    point_radius: float = 0.02
-    decomposition_tolerance: float = 0.01
+    trials: int = _from_yaml("trials")
+    max_steps: int = _from_yaml("max_steps")
+    dt: float = _from_yaml("dt")
+    kick_every: int = _from_yaml("kick_every")
+    kick_speed: float = _from_yaml("kick_speed")
+    damping: float = _from_yaml("damping")
+    bias: tuple[float, float] = _from_yaml("bias")
+    friction: float = _from_yaml("friction")
+    elasticity: float = _from_yaml("elasticity")
+    point_radius: float = _from_yaml("point_radius")
+    decomposition_tolerance: float = _from_yaml("decomposition_tolerance")
 
 
 @dataclass

@@ -55,7 +55,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -76,9 +76,20 @@ ORIGIN_TOLERANCE = 1e-9
 RADIUS_MARGIN = 1e-9
 
 
+def _from_yaml(key: str):
+    """A field whose default is ``features.<key>`` of config/features/default.yaml."""
+    def read():
+        from .settings import merged
+
+        return merged({})[key]
+
+    return field(default_factory=read)
+
+
 @dataclass(frozen=True)
 class FeatureSettings:
-    """The feature stage's parameters (config section ``features``).
+    """The feature stage's parameters (config section ``features``). A field left out takes its
+    value from config/features/default.yaml, the only place the defaults are written.
 
     Attributes
     ----------
@@ -99,13 +110,13 @@ class FeatureSettings:
       in S^0 for f_id and f_is.
     """
 
-    theta_deg: float = 20.0
-    directions: int = 16
-    curvature_radius: float = 0.2
-    icr_radius: int = 5
-    bbox: str = "oriented"
-    threads: int = 1
-    max_opening: float | None = None
+    theta_deg: float = _from_yaml("theta_deg")
+    directions: int = _from_yaml("directions")
+    curvature_radius: float = _from_yaml("curvature_radius")
+    icr_radius: int = _from_yaml("icr_radius")
+    bbox: str = _from_yaml("bbox")
+    threads: int = _from_yaml("threads")
+    max_opening: float | None = _from_yaml("max_opening")
 
     @classmethod
     def from_section(cls, section: dict) -> FeatureSettings:
@@ -119,22 +130,12 @@ class FeatureSettings:
         return s
 
     def check(self) -> None:
-        """Raise UserError for an impossible value."""
-        if not (isinstance(self.theta_deg, (int, float)) and 0 < self.theta_deg < 90):
-            raise UserError(f"features.theta_deg={self.theta_deg!r}: must lie in (0, 90) degrees")
-        if not isinstance(self.directions, int) or self.directions < 2:
-            raise UserError(f"features.directions={self.directions!r}: must be an integer >= 2")
-        if not (isinstance(self.curvature_radius, (int, float)) and self.curvature_radius > 0):
-            raise UserError(f"features.curvature_radius={self.curvature_radius!r}: must be > 0")
-        if not isinstance(self.icr_radius, int) or self.icr_radius < 1:
-            raise UserError(f"features.icr_radius={self.icr_radius!r}: must be an integer >= 1")
-        if self.bbox not in ("oriented", "axis"):
-            raise UserError(f"features.bbox={self.bbox!r}: choose 'oriented' or 'axis'")
-        if not isinstance(self.threads, int) or self.threads < 1:
-            raise UserError(f"features.threads={self.threads!r}: must be an integer >= 1")
-        from icrcage.icr.engine import check_max_opening
+        """Raise UserError (one line naming the key, ``features.theta_deg=95.0: ...``) for an
+        impossible value: the section's schema (:class:`.settings.FeaturesSettings`) checks
+        these values in the ``features`` section of config/features/default.yaml."""
+        from .settings import check_section
 
-        check_max_opening(self.max_opening, "features.max_opening")
+        check_section(asdict(self))
 
 
 # --------------------------------------------------------------------------------------------

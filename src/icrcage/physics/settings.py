@@ -120,9 +120,10 @@ def friction_coefficient(section: dict, theta_deg: float) -> float:
     return float(mu) if mu is not None else math.tan(math.radians(float(theta_deg)))
 
 
-def model_settings(section: dict, radius: float, theta_deg: float = 20.0):
+def model_settings(section: dict, radius: float, theta_deg: float):
     """The :class:`~icrcage.physics.simulate.Settings` of a section for an object of radius
-    ``radius`` (R_O): SI to mm / g / ms / N, fractions of R_O to object units."""
+    ``radius`` (R_O): SI to mm / g / ms / N, fractions of R_O to object units; ``theta_deg``:
+    ``features.theta_deg``, whose tangent is mu where ``physics.friction`` is null."""
     from .simulate import Settings
 
     s = check_section(section)
