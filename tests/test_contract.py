@@ -6,13 +6,16 @@ field); ``from icrcage.x import a, b`` lines in code blocks name ``icrcage.x.a``
 ``icrcage.x.b``. A name followed directly by a parenthesised list, ``icrcage.m.f(a, b=1, ...)``,
 states f's signature: its parameters in that order, ``=value`` where the code has a default (the
 same value where it is a Python literal), and a final ``...`` for further parameters that all have
-defaults.
+defaults. A code span starting with ``icrcage <stage>`` is a command line: the stage exists, and
+every ``--option`` and sub-command it shows is in that stage's ``--help``.
 """
 
 from __future__ import annotations
 
 import ast
+import contextlib
 import dataclasses
+import io
 import importlib
 import inspect
 import re
@@ -165,3 +168,39 @@ def test_documented_name_imports_and_signature_holds(name, params):
     if params is not None:
         assert callable(obj), f"{name}: the doc gives it parameters but it is not callable"
         assert signature_problems(name, obj, params) == []
+
+
+def command_lines(doc: str) -> list[str]:
+    """Every code span of ``doc`` that is an ``icrcage <stage> ...`` command line."""
+    spans = re.findall(r"`([^`]+)`", re.sub(r"```.*?```", "", doc, flags=re.S))
+    return [" ".join(s.split()) for s in spans if re.match(r"icrcage [a-z]", s)]
+
+
+def stage_help(stage: str) -> str:
+    from icrcage import cli
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = cli.main([stage, "--help"])
+    assert rc == 0, err.getvalue()
+    return out.getvalue() + err.getvalue()
+
+
+def test_the_contract_shows_command_lines():
+    assert len(command_lines(DOC.read_text())) >= 8
+
+
+@pytest.mark.parametrize("command", command_lines(DOC.read_text()))
+def test_documented_command_line_is_the_stage_cli(command):
+    from icrcage import cli
+
+    words = command.split()
+    stage = words[1]
+    assert stage in cli.STAGES, f"{command}: no stage {stage!r} (stages: {', '.join(cli.STAGES)})"
+    text = stage_help(stage)
+    options = set(re.findall(r"--[a-z][\w-]*", command))
+    missing = sorted(o for o in options if o not in text)
+    assert not missing, f"{command}: {stage} --help has no {missing}"
+    if len(words) > 2 and re.fullmatch(r"[a-z]+(\|[a-z]+)+", words[2]):  # sub-commands a|b|c
+        subs = [w for w in words[2].split("|") if not re.search(rf"\b{w}\b", text)]
+        assert not subs, f"{command}: {stage} --help shows no {subs}"
