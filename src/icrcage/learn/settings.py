@@ -6,7 +6,7 @@ checks across keys, never a default — the defaults are ``config/learn/default.
 :func:`merged` lays under what a caller of the Python API leaves out
 (:func:`icrcage.config.section_defaults`). The path functions (:func:`cv_dir`,
 :func:`table_files`, :func:`figure_files`, ...) are cheap: the Snakefile calls them to name each
-job's outputs. Nothing here imports torch.
+job's outputs. Importing it loads neither numpy nor torch (:mod:`icrcage.schemas` imports it).
 """
 
 from __future__ import annotations
@@ -19,7 +19,6 @@ from pydantic import Field, ValidationInfo, field_validator
 
 from icrcage.schema import Section
 
-from . import datasets as ds
 from .networks import structure
 
 #: the partial-cage feature, ablated when the cage stage runs
@@ -188,6 +187,8 @@ def prediction_files(section: dict, dataset: str) -> tuple[Path, Path]:
 def ablation_features(section: dict, cage_enabled: bool) -> list[str]:
     """The features Table 11 removes one at a time: ``learn.ablation.features``, or the eight
     thesis features plus f_pc when the cage stage runs."""
+    from . import datasets as ds  # numpy: not at import time (icrcage.schemas loads this module)
+
     s = merged(section)
     if not s["ablation"]["enabled"]:
         return []
@@ -221,6 +222,8 @@ def figure_files(section: dict, objects: list[str]) -> dict[str, list[str]]:
 def comparison_stems(section: dict, features: dict) -> list[str]:
     """``compare_<a>_vs_<b>`` for every pair of label sources (the plain ones: D_S and each user
     file), and ``compare_<d>_vs_P_<d>`` (labels against out-of-fold predictions) per dataset."""
+    from . import datasets as ds
+
     s = merged(section)
     sets = ds.dataset_list(features, s)
     plain = [d.name for d in ds.dataset_list(features, {**s, "datasets": None, "combinations": False})]
