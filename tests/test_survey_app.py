@@ -193,6 +193,15 @@ def test_cli_invite_export_and_bad_databases(tmp_path, capsys, monkeypatch):
     assert code == 2 and "exactly one rater NAME" in err
 
 
+def test_invite_link_defaults_to_the_configured_host_and_port(tmp_path, capsys):
+    db = str(tmp_path / "survey.db")
+    code, out, err = _main(["survey", "invite", "Ann", "--db", db], capsys)
+    assert code == 0 and out.startswith("http://127.0.0.1:8000/s/"), err  # survey.host, .port
+    code, out, err = _main(["survey", "invite", "Bo", "--db", db, "survey.host=lab.example",
+                            "survey.port=9001"], capsys)
+    assert code == 0 and out.startswith("http://lab.example:9001/s/"), err
+
+
 def test_serve_refuses_an_unwritable_database_in_one_line(tmp_path, capsys):
     from icrcage.survey.plan import COLUMNS
 

@@ -11,7 +11,7 @@ survey.predictions network, default learn.out_dir/predictions/D_S.parquet; volun
 force-closure grasps) -> survey.out_dir/<survey.name>/plan.parquet. ``serve``: the web app on
 that plan (default) and the database survey.db (default results/survey/survey.db; a path for
 SQLite or an SQLAlchemy URL); the objects are read from features.objects_dir. ``invite``: adds a
-rater and prints the personal link (base URL default http://127.0.0.1:8000). ``export``: one label
+rater and prints the personal link (base URL default http://<survey.host>:<survey.port>). ``export``: one label
 file D_<rater>.csv per rater (+ duplicates_D_<rater>.csv) under DIR (default
 survey.out_dir/<survey.name>/raters); --pool NAME: one file NAME.csv of every rater's answers
 averaged (D_V). ``tables``: agreement, consistency and Krippendorff's alpha of the rater files of
@@ -32,7 +32,6 @@ from icrcage.schemas import compose as compose_tree
 from icrcage.errors import UserError
 
 STEPS = ("plan", "serve", "invite", "export", "tables")
-DEFAULT_BASE_URL = "http://127.0.0.1:8000"
 
 
 class _Parser(argparse.ArgumentParser):
@@ -51,7 +50,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--host")
     p.add_argument("--port", type=int)
     p.add_argument("--objects-dir")
-    p.add_argument("--base-url", default=DEFAULT_BASE_URL)
+    p.add_argument("--base-url")
     p.add_argument("--pool")
     p.add_argument("-q", "--quiet", action="store_true")
     p.add_argument("rest", nargs="*")
@@ -88,8 +87,8 @@ def _run(argv: list[str], log: logging.Logger) -> int:
     survey = check_section(config.stage(cfg, "survey"))
     features, learn = config.stage(cfg, "features"), config.stage(cfg, "learn")
     tracking = cfg.get("tracking")
-    table = args.table or str(Path(features.get("out_dir", "results/features")) / "features.parquet")
-    predictions = args.predictions or str(Path(learn.get("out_dir", "results/learn")) / "predictions"
+    table = args.table or str(Path(features["out_dir"]) / "features.parquet")
+    predictions = args.predictions or str(Path(learn["out_dir"]) / "predictions"
                                           / f"{survey['predictions']}.parquet")
     db = args.db or survey["db"]
     if args.step == "plan":
@@ -98,13 +97,13 @@ def _run(argv: list[str], log: logging.Logger) -> int:
         run_plan(survey, features, table, predictions, args.out, tracking)
     elif args.step == "serve":
         serve(survey, args.plan or str(plan_path(survey)), db, args.host or survey["host"],
-              args.port or survey["port"], args.objects_dir or features.get("objects_dir",
-                                                                            "results/objects2d"), log)
+              args.port or survey["port"], args.objects_dir or features["objects_dir"], log)
     elif args.step == "invite":
         from .store import Store
 
         token = Store(db).invite(names[0])
-        print(f"{args.base_url.rstrip('/')}/s/{token}")
+        base_url = args.base_url or f"http://{survey['host']}:{survey['port']}"
+        print(f"{base_url.rstrip('/')}/s/{token}")
     elif args.step == "export":
         from .export import answer_counts, export
         from .store import Store
