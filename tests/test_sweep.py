@@ -144,6 +144,7 @@ def test_stage_hashes_follow_what_each_stage_reads():
     assert changed("icr.figure_theta", 10) == {"report"}
     assert changed("cage.objects", ["circle"]) == set()  # only which jobs run
     assert changed("features.out_dir", "elsewhere") == set()  # the folders are not hashed
+    assert changed("features.cage_dir", "elsewhere") == set()  # the workflow's wiring (cage's hash)
     assert changed("icr.out_dir", "elsewhere") == set()  # nor the CLIs' own defaults
     assert changed("report.tables_dir", "elsewhere") == changed("report.figures_dir", "x") == set()
     assert p.hashes == base

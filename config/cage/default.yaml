@@ -2,8 +2,8 @@
 # [key=value ...]`, one Snakemake job per object. Writes <out_dir>/<object>.parquet (per grasp
 # i < j: raw escape statistics, score components, score) and <figures_dir>/fig2_cage_<object>.png
 # (workspace, fingers, escape paths) and fig3_cage_<object>.png (score heat map on the contact-
-# index plane); the feature table reads the scores as f_pc. Mirrors icrcage.cage.stage.DEFAULTS;
-# see docs/cage.md.
+# index plane); the feature table reads the scores as f_pc. The one place of the section's
+# defaults; icrcage.cage.settings.CageSettings checks it. See docs/cage.md.
 enabled: true
 objects: null                 # null: every object of the feature table (known and silhouettes)
 grasps: null                  # null: every grasp i < j (4,950 with 100 contacts); N: a seeded sample

@@ -3,8 +3,8 @@
 # Per grasp, K trials of a pinch (pymunk), a lift (soft-finger criterion in closed form) and a
 # shake (pymunk); D_P = the share of trials that hold. Writes <out_dir>/<object>.parquet and
 # <figures_dir>/fig_physics_<object>.png; the feature table reads the labels as label_D_P.
-# Units: object units read as mm, grams, newtons, seconds. Mirrors icrcage.physics.settings.DEFAULTS;
-# see docs/physics.md.
+# Units: object units read as mm, grams, newtons, seconds. The one place of the section's
+# defaults; icrcage.physics.settings.PhysicsSettings checks it. See docs/physics.md.
 enabled: true
 objects: null               # null: every object of the feature table (features.known + silhouettes)
 grasps: null                # null: every grasp i < j (4,950 with 100 contacts); N: a seeded sample

@@ -74,9 +74,10 @@ STAGES: dict[str, Stage] = {
                       "features.silhouettes"), (),
                      ("@physics.out_dir", "@physics.figures_dir", "logs/physics"),
                      ignore=("physics.objects", "physics.correlations")),
+    # features.cage_dir: the workflow names the cage stage's folder (its hash says what it holds)
     "features": Stage(("features",), ("cage", "physics"),
                       ("@features.out_dir", "@features.objects_dir", "@features.figures_dir",
-                       "logs/features")),
+                       "logs/features"), ignore=("features.cage_dir",)),
     # physics_correlations reads the feature table: its own folders, so that a features key
     # reruns the correlations per point and the simulations once; its figures share
     # physics.figures_dir with the simulations' (the fig_dp_ files move)

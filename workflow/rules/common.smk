@@ -233,8 +233,9 @@ def figures_overrides():
 
 
 def features_overrides():
-    """The whole features section: the stage is one job."""
-    return icfg.to_overrides("features", FEATURES)
+    """The whole features section (the stage is one job) but cage_dir, which
+    features_cage_overrides sets."""
+    return icfg.to_overrides("features", {k: v for k, v in FEATURES.items() if k != "cage_dir"})
 
 
 # ---- partial cages (thesis 3.1): icrcage.cage, rules in cage.smk -----------------------------
