@@ -114,6 +114,33 @@ def test_isolated_component_saturates_on_every_backend():
     assert res.levels[-1]["h"] == 2
 
 
+def test_a_long_run_logs_its_progress_and_finds_the_same(monkeypatch, caplog):
+    """S^0 built in slices with a progress line after each, and the levels' progress in S^0 pairs
+    eroded, as on a big mesh (forced here by small slices and no interval between lines): the
+    same result as in one slice without lines."""
+    import logging
+
+    from icrcage.icr import engine
+
+    el = sphere(8)
+    whole = run_icr(el, 20.0, backend="cpu", threads=2)
+    monkeypatch.setattr(engine, "S0_SLICE_PAIRS", 5000)
+    monkeypatch.setattr(engine, "PROGRESS_EVERY_S", 0.0)
+    with caplog.at_level(logging.INFO, logger="icrcage.icr"):
+        sliced = run_icr(el, 20.0, backend="cpu", threads=2)
+    assert_same_result(whole, sliced)
+    lines = [r.getMessage() for r in caplog.records]
+    n, pairs = el.n, el.n * (el.n - 1) // 2
+    s0 = [line for line in lines if line.startswith(f"icr: S^0 of {n} elements: ")]
+    assert len(s0) == len(engine.s0_slices(n, 5000)[0]) - 1 > 10
+    assert "ETA" in s0[0]
+    assert s0[-1].startswith(f"icr: S^0 of {n} elements: {pairs}/{pairs} element pairs (100%)")
+    levels = [line for line in lines if line.startswith(f"icr: levels of {n} elements: ")]
+    first = whole.levels[0]["pairs"]
+    assert not whole.saturated and len(levels) == len(whole.levels)  # h = 1, 2, ... and the end
+    assert levels[-1].startswith(f"icr: levels of {n} elements: {first}/{first} S^0 pairs eroded")
+
+
 def test_threads_do_not_change_the_result():
     el = sphere(8)
     one = run_icr(el, 20.0, backend="cpu", threads=1)

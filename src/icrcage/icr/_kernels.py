@@ -71,6 +71,26 @@ def _ctpop64(typingctx, x):
     return types.uint64(types.uint64), codegen
 
 
+@intrinsic
+def _fetch_add(typingctx, counter, step):
+    """Atomically add ``step`` to ``counter[0]`` (an int64 array) and return its old value."""
+    if not (isinstance(counter, types.Array) and counter.dtype == types.int64
+            and step == types.int64):
+        return None
+
+    def codegen(context, builder, signature, args):
+        array = context.make_array(signature.args[0])(context, builder, args[0])
+        return builder.atomic_rmw("add", array.data, args[1], "monotonic")
+
+    return types.int64(counter, types.int64), codegen
+
+
+@njit(inline="always", cache=True)
+def _next_chunk(counter):
+    """The next chunk of work for the calling thread (self-scheduling: see :func:`set_threads`)."""
+    return _fetch_add(counter, np.int64(1))
+
+
 @njit(inline="always", cache=True)
 def _popcount(x):
     return np.int64(_ctpop64(x))
@@ -440,7 +460,7 @@ def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
                     grp_centre, grp_radius, grp_axis, grp_cos_pair, grp_cos_dir, grp_sin_dir,
                     grp_cos_acc, grp_sin_acc, grp_pair_angle, grp_cos_pair2, grp_sin_pair2,
                     blk_half, blk_cos_half, blk_sin_half, cos_dir, sin_dir, cos_acc, sin_acc,
-                    cos_pair, opening, max_open, max2, out, out_mask, nthreads):
+                    cos_pair, opening, max_open, max2, out, out_mask, g0, g1, nthreads):
     """Upper triangle (j > i) of S^0 in the engine's element order, decided group by group.
 
     Elements are bounded in blocks of 64 (one word) and groups of 8 consecutive elements: a
@@ -496,13 +516,25 @@ def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
       the upper triangle.
     out_mask : (n, ceil(w / 64)) uint64
       Zeros on entry; receives the word mask of each row (see :func:`transpose_bits`).
+    g0, g1 : int
+      The row groups (of 8 rows) to decide, ``g0 <= rg < g1``: the caller may build S^0 in
+      slices (to report progress between them); the threads take chunks of ``S0_CHUNK`` groups
+      as they become free.
     """
     n = points.shape[0]
     d = points.shape[2]
     w = (n + 63) >> 6
-    groups = (n + 7) >> 3
+    counter = np.zeros(1, np.int64)
     for t in prange(nthreads):
-        for rg in range(t, groups, nthreads):
+        # row groups rg < end from the thread's current chunk, then the next free chunk
+        rg = g1
+        end = g1
+        while True:
+            if rg >= end:
+                rg = g0 + _next_chunk(counter) * S0_CHUNK
+                if rg >= g1:
+                    break
+                end = min(g1, rg + S0_CHUNK)
             for blk in range(rg >> 3, w):
                 # the row group (8 consecutive rows, within one block) against the block first
                 if opening and _beyond_groups(rg, grp_centre, grp_radius, blk, blk_centre,
@@ -563,6 +595,11 @@ def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
                     if word != ZERO:
                         out[a, blk] = word
                         out_mask[a, blk >> 6] |= U1 << np.uint64(blk & 63)
+            rg += 1
+
+
+#: Row groups (of 8 rows) per chunk of :func:`s0_upper_pruned`'s self-scheduled work.
+S0_CHUNK = 4
 
 
 @njit(cache=True)
@@ -612,12 +649,16 @@ def _transpose_bits(src, src_mask, dst, dst_mask, nthreads, union):
     for r in range(n):
         for mk in range(mw):
             tiles[r >> 6, mk] |= src_mask[r, mk]
+    counter = np.zeros(1, np.int64)
     for t in prange(nthreads):
         # Destination block-row yb is made of tile (xb, yb) of every source block-row xb,
         # transposed: each thread writes its own rows only.
         block = np.empty(64, np.uint64)
         row = np.empty(mw, np.uint64)
-        for yb in range(t, w, nthreads):
+        while True:
+            yb = _next_chunk(counter)
+            if yb >= w:
+                break
             r0 = yb << 6
             r1 = min(n, r0 + 64)
             for r in range(r0, r1):
@@ -690,6 +731,10 @@ def _erode_row(src, src_mask, adj_ptr, adj_idx, dst, dst_mask, i, cand):
         dst_mask[i, mk] = kept
 
 
+#: Rows per chunk of the row kernels' self-scheduled work (:func:`set_threads`).
+ROW_CHUNK = 32
+
+
 @njit(parallel=True, cache=True)
 def erode_rows(src, src_mask, adj_ptr, adj_idx, dst, dst_mask, nthreads):
     """``dst_i = src_i & AND of src_j`` over the neighbours j of i, with the word masks.
@@ -700,23 +745,35 @@ def erode_rows(src, src_mask, adj_ptr, adj_idx, dst, dst_mask, nthreads):
     """
     n = src.shape[0]
     mw = src_mask.shape[1]
+    chunks = (n + ROW_CHUNK - 1) // ROW_CHUNK
+    counter = np.zeros(1, np.int64)
     for t in prange(nthreads):
         cand = np.empty(mw, np.uint64)
-        for i in range(t, n, nthreads):
-            _erode_row(src, src_mask, adj_ptr, adj_idx, dst, dst_mask, i, cand)
+        while True:
+            chunk = _next_chunk(counter)
+            if chunk >= chunks:
+                break
+            for i in range(chunk * ROW_CHUNK, min(n, (chunk + 1) * ROW_CHUNK)):
+                _erode_row(src, src_mask, adj_ptr, adj_idx, dst, dst_mask, i, cand)
 
 
 @njit(parallel=True, cache=True)
 def row_masks(matrix, mask, nthreads):
     """The exact word mask of each row of ``matrix`` (see :func:`transpose_bits`)."""
     n, w = matrix.shape
+    chunks = (n + ROW_CHUNK - 1) // ROW_CHUNK
+    counter = np.zeros(1, np.int64)
     for t in prange(nthreads):
-        for i in range(t, n, nthreads):
-            for mk in range(mask.shape[1]):
-                mask[i, mk] = ZERO
-            for k in range(w):
-                if matrix[i, k] != ZERO:
-                    mask[i, k >> 6] |= U1 << np.uint64(k & 63)
+        while True:
+            chunk = _next_chunk(counter)
+            if chunk >= chunks:
+                break
+            for i in range(chunk * ROW_CHUNK, min(n, (chunk + 1) * ROW_CHUNK)):
+                for mk in range(mask.shape[1]):
+                    mask[i, mk] = ZERO
+                for k in range(w):
+                    if matrix[i, k] != ZERO:
+                        mask[i, k >> 6] |= U1 << np.uint64(k & 63)
 
 
 def mask_shape(n: int) -> tuple[int, int]:
@@ -725,98 +782,82 @@ def mask_shape(n: int) -> tuple[int, int]:
     return n, (w + 63) >> 6
 
 
-@njit(cache=True)
-def identity_rows(dst, dst_mask, sizes, nthreads):
-    """``dst = I`` (row i holds element i: the balls B_0), with its word masks; sizes = 1.
-
-    ``dst`` and ``dst_mask`` must be zeros on entry.
-    """
-    n = dst.shape[0]
-    for i in range(n):  # serial: a few microseconds, no parallel region to start
-        k = i >> 6
-        dst[i, k] = U1 << np.uint64(i & 63)
-        dst_mask[i, k >> 6] = U1 << np.uint64(k & 63)
-        sizes[i] = 1
-
-
 @njit(inline="always", cache=True)
-def _dilate_row(src, src_mask, adj_ptr, adj_idx, dst, dst_mask, sizes, i, cand):
-    """``dst_i = src_i | OR of src_j`` over the neighbours j of i, and the row's size.
+def _grow_ring(i, adj_ptr, adj_idx, prev, prev_ptr, prev_len, cur, cur_ptr, cur_len, nxt,
+               nxt_ptr, nxt_len, nxt_cap, seen):
+    """The ring at adjacency distance h + 1 of element ``i`` from its rings at h and h - 1.
 
-    On the balls (rows B_h(i)) this gives B_{h+1}(i) = the union of B_h over the closed 1-ring:
-    the adjacency distance grows by one. ``dst_mask`` holds the old content of ``dst`` on entry
-    and the exact mask of the new row on return; ``sizes[i]`` receives its popcount (``cand``:
-    (mw,) uint64 scratch).
-    """
-    mw = src_mask.shape[1]
-    for mk in range(mw):
-        m = src_mask[i, mk]
-        for q in range(adj_ptr[i], adj_ptr[i + 1]):
-            m |= src_mask[adj_idx[q], mk]
-        cand[mk] = m
-        old = dst_mask[i, mk]
-        while old != ZERO:
-            dst[i, (mk << 6) + _ctz(old)] = ZERO
-            old &= old - U1
-    count = 0
-    for mk in range(mw):
-        m = cand[mk]
-        while m != ZERO:
-            k = (mk << 6) + _ctz(m)
-            m &= m - U1
-            word = src[i, k]
-            for q in range(adj_ptr[i], adj_ptr[i + 1]):
-                word |= src[adj_idx[q], k]
-            dst[i, k] = word
-            count += _popcount(word)
-        dst_mask[i, mk] = cand[mk]
-    sizes[i] = count
-
-
-@njit(cache=True)
-def word_best(size, order):
-    """Per word of 64 elements: the largest ball size and the lowest original index among the
-    elements that have it (the best partner the word can hold: :func:`_scan_row` skips a word
-    that cannot beat the row's best, and takes this one directly when its bit is set).
+    Rings are lists of elements in compressed rows: ring ``r`` of element ``i`` is
+    ``r[r_ptr[i] : r_ptr[i] + r_len[i]]``. The next ring is every neighbour of the current one
+    that lies in neither (BFS layers: B_{h+1}(i) = B_h(i) plus that ring, so the ball sizes
+    grow by its length). It is written at ``nxt_ptr[i]`` (room for ``nxt_cap``-many entries,
+    the sum of the current ring's degrees, computed one level before); ``nxt_cap[i]`` then
+    receives the room the ring after it needs. ``seen`` (n,) int64 is per-thread scratch whose
+    entries never equal ``i + 1`` on entry except those this call sets.
 
     Returns
     -------
-    top_size, top_order : (ceil(n / 64),) int64
+    grown : int
+      The length of the new ring.
+    """
+    stamp = i + 1
+    for p in range(prev_ptr[i], prev_ptr[i] + prev_len[i]):
+        seen[prev[p]] = stamp
+    for p in range(cur_ptr[i], cur_ptr[i] + cur_len[i]):
+        seen[cur[p]] = stamp
+    out = nxt_ptr[i]
+    m = 0
+    room = 0
+    for p in range(cur_ptr[i], cur_ptr[i] + cur_len[i]):
+        x = cur[p]
+        for q in range(adj_ptr[x], adj_ptr[x + 1]):
+            y = adj_idx[q]
+            if seen[y] != stamp:
+                seen[y] = stamp
+                nxt[out + m] = y
+                m += 1
+                room += adj_ptr[y + 1] - adj_ptr[y]
+    nxt_len[i] = m
+    nxt_cap[i] = room
+    return m
+
+
+@njit(cache=True)
+def word_best(size):
+    """Per word of 64 elements: the largest ball size among its elements and the bit of the
+    first element that has it (the best partner the word can hold: :func:`_scan_row` skips a
+    word that cannot beat the row's best, and takes this size directly when its bit is set).
+
+    Returns
+    -------
+    top_size : (ceil(n / 64),) int64
     top_bit : (ceil(n / 64),) uint64
-      The bit of that element in its word.
     """
     n = size.shape[0]
     w = (n + 63) >> 6
     top_size = np.full(w, -1, np.int64)
-    top_order = np.full(w, np.iinfo(np.int64).max, np.int64)
     top_bit = np.zeros(w, np.uint64)
     for b in range(n):
         k = b >> 6
-        if size[b] > top_size[k] or (size[b] == top_size[k] and order[b] < top_order[k]):
+        if size[b] > top_size[k]:
             top_size[k] = size[b]
-            top_order[k] = order[b]
             top_bit[k] = U1 << np.uint64(b & 63)
-    return top_size, top_order, top_bit
+    return top_size, top_bit
 
 
 @njit(inline="always", cache=True)
-def _scan_row(pairs, mask, size, order, top_size, top_order, top_bit, element_key, row_count,
-              row_key, row_i, row_j, a):
-    """Row ``a``'s number of partners and best partner by (3Q desc, original i asc, original j asc).
+def _scan_row(pairs, mask, size, top_size, top_bit, a):
+    """Row ``a``'s number of partners and the largest ball size among them (-1 when none).
 
-    ``order`` maps the engine's element order back to the caller's indices, so that ties are broken
-    on the caller's numbering. Updates ``element_key`` (best 3Q per element) in place.
-
-    With N_a fixed, 3Q = 4 (N_a + N_b) - 3 |N_a - N_b| grows strictly with N_b, so the best partner
-    is the one with the largest ball, and among those the lowest original index (which also gives
-    the lowest (i, j) pair): one comparison per partner instead of a quality per partner. A word
-    whose best element (``top_size``, ``top_order`` of :func:`word_best`) cannot beat the row's
-    best so far is only counted, its bits are not visited.
+    With N_a fixed, 3Q = 4 (N_a + N_b) - 3 |N_a - N_b| grows strictly with N_b, so the row's best
+    3Q is that of its largest partner ball: one comparison per partner instead of a quality per
+    partner, and the ties of the level's best pair are settled afterwards on one row only
+    (:func:`best_partner`). A word whose largest ball (``top_size`` of :func:`word_best`) cannot
+    beat the row's best so far is only counted, its bits are not visited.
     """
     mw = mask.shape[1]
     count = 0
     best_n = -1
-    best_o = -1
     for mk in range(mw):
         m = mask[a, mk]
         while m != ZERO:
@@ -826,62 +867,97 @@ def _scan_row(pairs, mask, size, order, top_size, top_order, top_bit, element_ke
             if word == ZERO:
                 continue
             count += _popcount(word)
-            if top_size[k] < best_n or (top_size[k] == best_n and top_order[k] > best_o):
+            if top_size[k] <= best_n:
                 continue
-            if word & top_bit[k]:  # the word's best element is a partner: it is the best here
+            if word & top_bit[k]:  # the word's largest ball is a partner: the best here
                 best_n = top_size[k]
-                best_o = top_order[k]
                 continue
             base = k << 6
             while word != ZERO:
                 b = base + _ctz(word)
                 word &= word - U1
-                nb = size[b]
-                if nb > best_n or (nb == best_n and order[b] < best_o):
-                    best_n = nb
+                if size[b] > best_n:
+                    best_n = size[b]
+    return count, best_n
+
+
+@njit(cache=True)
+def best_partner(pairs, mask, size, order, a, n_b):
+    """The lowest original index (``order``) among row ``a``'s partners whose ball size is
+    ``n_b`` (-1 when none): the level's best pair is (order[a], this) for the lowest original
+    ``a`` among the rows whose best 3Q is the level's (see :func:`level_rows`)."""
+    mw = mask.shape[1]
+    best_o = -1
+    for mk in range(mw):
+        m = mask[a, mk]
+        while m != ZERO:
+            k = (mk << 6) + _ctz(m)
+            m &= m - U1
+            word = pairs[a, k]
+            while word != ZERO:
+                b = (k << 6) + _ctz(word)
+                word &= word - U1
+                if size[b] == n_b and (best_o < 0 or order[b] < best_o):
                     best_o = order[b]
-    row_count[a] = count
-    if count == 0:
-        row_key[a] = -1
-        row_i[a] = -1
-        row_j[a] = -1
-        return
-    oa = order[a]
-    key = quality_key(size[a], best_n)
-    row_key[a] = key
-    row_i[a] = min(oa, best_o)
-    row_j[a] = max(oa, best_o)
-    if key > element_key[oa]:
-        element_key[oa] = key
+    return best_o
 
 
 @njit(parallel=True, cache=True)
-def level_rows(pairs, mask, size, order, top_size, top_order, top_bit, element_key, row_count,
-               row_key, row_i, row_j, balls, b_mask, adj_ptr, adj_idx, balls_next, b_mask_next,
-               size_next, eroded, e_mask, nthreads):
-    """One pass over the rows for a level: the level's ICRs (:func:`_scan_row` of P_h), the balls
-    B_{h+1} (:func:`_dilate_row` of ``balls`` into ``balls_next``, sizes ``size_next``) and the
-    first erosion of P_h (:func:`_erode_row` of ``pairs`` into ``eroded``), row by row in the same
-    loop: one parallel region and one read of each row instead of three."""
+def level_rows(pairs, mask, size, order, top_size, top_bit, element_key, row_count, row_key,
+               row_best, adj_ptr, adj_idx, prev, prev_ptr, prev_len, cur, cur_ptr, cur_len, nxt,
+               nxt_ptr, nxt_len, nxt_cap, size_next, eroded, e_mask, nthreads):
+    """One pass over the rows for a level: the level's ICRs (:func:`_scan_row` of P_h), the ball
+    sizes of level h + 1 (:func:`_grow_ring`) and the first erosion of P_h (:func:`_erode_row`
+    of ``pairs`` into ``eroded``), row by row in the same loop: one parallel region and one read
+    of each row instead of three.
+
+    Per row ``a`` (engine order): ``row_count`` its partners, ``row_best`` their largest ball
+    size, ``row_key`` its best 3Q (-1 when it has no partner); ``element_key`` (caller's order,
+    ``order``) keeps each element's best 3Q over the levels. Only the rows with a partner grow
+    their balls (a row without one has none at any later level: P_{h+1} is within P_h); the
+    others get ``size_next`` -1, an empty next ring and no room after it.
+    """
     n = pairs.shape[0]
     mw = mask.shape[1]
+    chunks = (n + ROW_CHUNK - 1) // ROW_CHUNK
+    counter = np.zeros(1, np.int64)
     for t in prange(nthreads):
         cand = np.empty(mw, np.uint64)
-        for i in range(t, n, nthreads):
-            _dilate_row(balls, b_mask, adj_ptr, adj_idx, balls_next, b_mask_next, size_next, i,
-                        cand)
-            _scan_row(pairs, mask, size, order, top_size, top_order, top_bit, element_key,
-                      row_count, row_key, row_i, row_j, i)
-            _erode_row(pairs, mask, adj_ptr, adj_idx, eroded, e_mask, i, cand)
+        seen = np.zeros(n, np.int64)
+        while True:
+            chunk = _next_chunk(counter)
+            if chunk >= chunks:
+                break
+            for i in range(chunk * ROW_CHUNK, min(n, (chunk + 1) * ROW_CHUNK)):
+                count, best_n = _scan_row(pairs, mask, size, top_size, top_bit, i)
+                row_count[i] = count
+                row_best[i] = best_n
+                key = -1
+                if count > 0:
+                    key = quality_key(size[i], best_n)
+                    if key > element_key[order[i]]:
+                        element_key[order[i]] = key
+                    size_next[i] = size[i] + _grow_ring(
+                        i, adj_ptr, adj_idx, prev, prev_ptr, prev_len, cur, cur_ptr, cur_len,
+                        nxt, nxt_ptr, nxt_len, nxt_cap, seen)
+                else:
+                    size_next[i] = -1
+                    nxt_len[i] = 0
+                    nxt_cap[i] = 0
+                row_key[i] = key
+                _erode_row(pairs, mask, adj_ptr, adj_idx, eroded, e_mask, i, cand)
 
 
 def set_threads(threads: int) -> int:
     """Set numba's thread count; returns the number in use.
 
-    The row kernels split their rows themselves, thread t taking rows t, t + T, t + 2T, ...: the
-    work per row falls along the upper triangle of S^0 and varies along the Morton order, and an
-    interleaved share balances it where prange's contiguous halves do not (measured: the S^0 kernel
-    gained nothing from a second thread with contiguous or chunked shares).
+    The parallel kernels schedule their work themselves: each thread takes the next free chunk
+    of rows (``ROW_CHUNK`` rows, a block-row of 64 in the transpose, ``S0_CHUNK`` row groups in
+    S^0) from an atomic counter until none is left. The work per row varies along the Morton
+    order and falls along the upper triangle of S^0, and on a shared machine a thread may lose
+    its core for a while: fixed shares (prange's halves, or rows t, t + T, ... as before) left
+    the region waiting for the slower thread. Every chunk writes its own rows only, so the
+    results do not depend on the number of threads or the order the chunks are taken in.
     """
     numba.set_num_threads(int(threads))
     return numba.get_num_threads()

@@ -45,6 +45,7 @@ import numpy as np
 
 from ..errors import UserError
 from ..geometry.force_closure import cos2_of
+from ..progress import Progress
 from .elements import Elements
 from .levels import level_record, log_level
 from .settings import check_max_opening  # noqa: F401  (part of the engine's API)
@@ -388,6 +389,36 @@ def _reject_bounds(half, theta):
 PRUNE_MARGIN = 1e-6
 
 
+#: Least seconds between two progress lines of a cpu run (S^0, levels).
+PROGRESS_EVERY_S = 10.0
+
+#: Element pairs (i < j) per slice of the S^0 build: a 20k mesh is built in 2 slices, a 100k
+#: one in about 40, with a chance of a progress line between two.
+S0_SLICE_PAIRS = 1 << 27
+
+
+def s0_slices(n: int, pairs_per_slice: int | None = None):
+    """Slices of the S^0 build: row groups of 8 rows, about ``pairs_per_slice`` pairs i < j each
+    (default :data:`S0_SLICE_PAIRS`).
+
+    Returns
+    -------
+    bounds : (s + 1,) int64
+      Slice ``t`` holds row groups ``bounds[t] <= rg < bounds[t + 1]``; ``bounds[-1]`` is
+      ceil(n / 8).
+    decided : (s + 1,) int64
+      Pairs i < j whose rows lie in the slices before each bound (``decided[-1]`` = n (n - 1) / 2).
+    """
+    if pairs_per_slice is None:
+        pairs_per_slice = S0_SLICE_PAIRS
+    groups = (n + 7) >> 3
+    first = np.minimum(np.arange(groups + 1, dtype=np.int64) * 8, n)  # first row of each group
+    before = first * (n - 1) - first * (first - 1) // 2  # pairs of the rows before it
+    slices = max(1, -(-int(before[-1]) // int(pairs_per_slice)))
+    bounds = np.unique(np.searchsorted(before, np.arange(slices + 1) * before[-1] // slices))
+    return bounds.astype(np.int64), before[bounds]
+
+
 def stable_pairs_cpu(points, normals, degenerate, theta_deg, cos2, threads, max2=math.inf):
     """S^0 of the ``cpu`` back-end, in the order the elements are given.
 
@@ -438,12 +469,20 @@ def stable_pairs_cpu(points, normals, degenerate, theta_deg, cos2, threads, max2
     # Word masks (k.transpose_bits): the partners of an element fall into a few short runs of
     # words, so every pass visits those words only.
     mask, s_mask = np.zeros(k.mask_shape(n), np.uint64), np.zeros(k.mask_shape(n), np.uint64)
-    k.s0_upper_pruned(points, normals, degenerate, centres, radii, cos2, b_centre, b_radius,
-                      b_axis, b_cos_pair, b_cos_dir, b_sin_dir, g_centre, g_radius, g_axis,
-                      g_cos_pair, g_cos_dir, g_sin_dir, g_cos_acc, g_sin_acc, g_pair_angle,
-                      g_cos_pair2, g_sin_pair2, b_half, b_cos_half, b_sin_half, math.cos(theta),
-                      math.sin(theta), math.cos(theta_acc), math.sin(theta_acc), cos_pair,
-                      not math.isinf(max2), math.sqrt(max2), max2, upper, s_mask, threads)
+    # in slices of row groups, a progress line between them (at most one per Progress.every_s)
+    bounds, decided = s0_slices(n)
+    shown = Progress(log, f"icr: S^0 of {n} elements", int(decided[-1]), "element pairs",
+                     every_s=PROGRESS_EVERY_S)
+    for g0, g1, done in zip(bounds[:-1], bounds[1:], decided[1:]):
+        k.s0_upper_pruned(points, normals, degenerate, centres, radii, cos2, b_centre, b_radius,
+                          b_axis, b_cos_pair, b_cos_dir, b_sin_dir, g_centre, g_radius, g_axis,
+                          g_cos_pair, g_cos_dir, g_sin_dir, g_cos_acc, g_sin_acc, g_pair_angle,
+                          g_cos_pair2, g_sin_pair2, b_half, b_cos_half, b_sin_half,
+                          math.cos(theta), math.sin(theta), math.cos(theta_acc),
+                          math.sin(theta_acc), cos_pair, not math.isinf(max2), math.sqrt(max2),
+                          max2, upper, s_mask, int(g0), int(g1), threads)
+        if len(bounds) > 2:
+            shown.update(int(done))
     # S^0 = U | U^T; the masks stay valid (supersets), the first erosion makes them exact.
     pairs = np.zeros((n, w), np.uint64)
     k.transpose_bits(upper, s_mask, pairs, mask, threads, union=True)
@@ -455,7 +494,6 @@ def _run_cpu(el: Elements, theta_deg, cos2, threads, limit, found=None, max2=mat
 
     t0 = time.perf_counter()
     n = el.n
-    w = (n + 63) >> 6
     order = locality_order(el.centres, el.normals)
     points, normals, degenerate, adj_ptr, adj_idx = _permuted(el, order)
     pairs, mask, scratch, s_mask = stable_pairs_cpu(points, normals, degenerate, theta_deg, cos2,
@@ -463,35 +501,54 @@ def _run_cpu(el: Elements, theta_deg, cos2, threads, limit, found=None, max2=mat
     t_s0 = time.perf_counter() - t0
 
     element_key = np.full(n, -1, np.int64)
-    # The balls B_h(i) as bit rows too (local: a few words each), grown by dilation per level.
-    balls, balls_next = np.zeros((n, w), np.uint64), np.zeros((n, w), np.uint64)
-    b_mask, b_mask_next = np.zeros(k.mask_shape(n), np.uint64), np.zeros(k.mask_shape(n), np.uint64)
-    size_h, size_next = np.zeros(n, np.int64), np.zeros(n, np.int64)
-    k.identity_rows(balls, b_mask, size_h, threads)
-    row_count, row_key = np.zeros(n, np.int64), np.zeros(n, np.int64)
-    row_i, row_j = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    # The balls B_h(i) by their BFS rings (k._grow_ring): at h = 0 each element's ball is the
+    # element itself, its ring at h - 1 empty, and the next one needs room for its degree.
+    ids = np.arange(n, dtype=np.int64)
+    prev = (np.zeros(1, np.int64), np.zeros(n, np.int64), np.zeros(n, np.int64))
+    cur = (ids, ids.copy(), np.ones(n, np.int64))
+    room = np.diff(adj_ptr)
+    spare = np.zeros(0, np.int64)
+    size_h, size_next = np.ones(n, np.int64), np.zeros(n, np.int64)
+    row_count, row_key, row_best = (np.zeros(n, np.int64) for _ in range(3))
+    nxt_len, nxt_room = np.zeros(n, np.int64), np.zeros(n, np.int64)
     inv = np.empty_like(order)
     inv[order] = np.arange(n)
     levels, saturated, h = [], False, 0
     while h < limit:
-        active = mask.any(axis=1)
-        top_size, top_order, top_bit = k.word_best(size_h, order)
-        # one pass: this level's ICRs (scan), the next balls (dilation), E P_h into scratch
-        k.level_rows(pairs, mask, size_h, order, top_size, top_order, top_bit, element_key,
-                     row_count, row_key, row_i, row_j, balls, b_mask, adj_ptr, adj_idx,
-                     balls_next, b_mask_next, size_next, scratch, s_mask, threads)
+        top_size, top_bit = k.word_best(size_h)
+        nxt_ptr = np.cumsum(room) - room
+        total = int(nxt_ptr[-1] + room[-1]) if n else 0
+        nxt = spare if spare.size >= max(total, 1) else np.empty(max(total, 1), np.int64)
+        # one pass: this level's ICRs (scan), the next ball sizes (rings), E P_h into scratch
+        k.level_rows(pairs, mask, size_h, order, top_size, top_bit, element_key, row_count,
+                     row_key, row_best, adj_ptr, adj_idx, *prev, *cur, nxt, nxt_ptr, nxt_len,
+                     nxt_room, size_next, scratch, s_mask, threads)
         count = int(row_count.sum()) // 2
         if count == 0:
+            if h > 0:
+                gone.update(gone.total)
             break
+        # the level's best pair, lowest (i, j) among those of the best 3Q: i is the lowest
+        # original index among the rows of that 3Q (both ends of such a pair are), j the lowest
+        # of its partners with the largest ball
         key = int(row_key.max())
         cand = np.flatnonzero(row_key == key)
-        pick = cand[np.lexsort((row_j[cand], row_i[cand]))[0]]
-        i, j = int(row_i[pick]), int(row_j[pick])
+        a = int(cand[np.argmin(order[cand])])
+        i = int(order[a])
+        j = int(k.best_partner(pairs, mask, size_h, order, a, row_best[a]))
         log_level(h, count, key, time.perf_counter() - t0)
         levels.append(level_record(h, count, key, i, j, size_h[inv[i]], size_h[inv[j]]))
+        if h == 0:
+            # the run ends when the erosions have removed every pair of S^0: how many are gone
+            # is its progress (the ETA a linear guess)
+            gone = Progress(log, f"icr: levels of {n} elements", count, "S^0 pairs eroded",
+                            every_s=PROGRESS_EVERY_S)
+        else:
+            gone.update(gone.total - count)
         if found is not None:
             found.append(k.collect_pairs(pairs, mask, order, count))
-        if np.array_equal(size_next[active], size_h[active]):
+        paired = row_count > 0
+        if np.array_equal(size_next[paired], size_h[paired]):
             saturated = True
             break
         # P_{h+1} = E (E P_h)^T, E = erosion of the rows by the closed 1-ring (E P_h is in
@@ -500,8 +557,9 @@ def _run_cpu(el: Elements, theta_deg, cos2, threads, limit, found=None, max2=mat
         k.erode_rows(pairs, mask, adj_ptr, adj_idx, scratch, s_mask, threads)
         pairs, scratch = scratch, pairs
         mask, s_mask = s_mask, mask
-        balls, balls_next = balls_next, balls
-        b_mask, b_mask_next = b_mask_next, b_mask
+        spare = prev[0]
+        prev, cur = cur, (nxt, nxt_ptr, nxt_len.copy())
+        room = nxt_room.copy()
         size_h, size_next = size_next, size_h
         h += 1
     return levels, element_key, saturated, t_s0
