@@ -12,8 +12,9 @@ Two back-ends give exactly the same result:
   The fast engine. ``A_i^h`` is a subset of ``S_j^h`` exactly when every pair of ``B_h(i) x B_h(j)``
   is in S^0, so the level-h pair matrix is the level-(h-1) one eroded once along the rows and once
   along the columns by the closed 1-ring; the A sets never exist, and the ball sizes come from
-  dilating bit rows of the balls. S^0 is decided with conservative bounds on blocks and groups of
-  elements (skip a group, set it whole, or test its pairs); rows stay bit-packed, in a
+  the balls' BFS rings, grown for the elements that still have a partner. S^0 is decided with
+  conservative bounds on blocks and groups of elements (skip a group, set it whole, or test its
+  pairs), in slices with a progress line between them; rows stay bit-packed, in a
   locality-preserving element order (Morton order of the centres within classes of normal
   direction) so that the partners of an element fall into short runs of words, and word masks
   let every pass visit those runs only. Multi-threaded.
