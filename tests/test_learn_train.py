@@ -264,16 +264,18 @@ def test_the_regressor_is_a_scikit_learn_estimator():
 
 
 def test_the_regressor_defaults_are_the_yaml():
-    """With no structure and no settings the regressor trains learn.best with learn.train of
-    config/learn/default.yaml (no Python copy of either)."""
+    """With no structure, settings or seed the regressor trains learn.best with learn.train and
+    learn.seed of config/learn/default.yaml (no Python copy of any)."""
     from icrcage.config import section_defaults
 
     learn = section_defaults("learn")
     model = GraspQualityRegressor()
-    assert model.get_params() == {"structure": None, "settings": None, "random_state": 0}
+    assert model.get_params() == {"structure": None, "settings": None, "random_state": None}
     X, y = synthetic(n=40)
     fast = GraspQualityRegressor(settings=TrainSettings(**{**FAST, "iterations": 2})).fit(X, y)
-    assert fast.structure_.name == learn["best"]
+    assert fast.structure_.name == learn["best"] and fast.random_state_ == learn["seed"]
+    seeded = GraspQualityRegressor(learn["best"], fast.settings, random_state=learn["seed"])
+    np.testing.assert_array_equal(seeded.fit(X, y).predict(X), fast.predict(X))
     from dataclasses import asdict
 
     assert asdict(TrainSettings()) == learn["train"]

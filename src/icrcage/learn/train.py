@@ -100,14 +100,15 @@ class GraspQualityRegressor(RegressorMixin, BaseEstimator):
       config/learn/default.yaml.
     settings : TrainSettings, optional
       None: ``learn.train`` of config/learn/default.yaml.
-    random_state : int
+    random_state : int, optional
+      The seed of everything random in a fit; None: ``learn.seed`` of config/learn/default.yaml.
 
-    Fitted attributes: ``structure_``, ``settings_``, ``n_features_in_``, ``scaler_``,
-    ``params_``, ``loss_curve_``, ``generation_loss_``, ``n_iter_``, ``fit_time_s_``.
+    Fitted attributes: ``structure_``, ``settings_``, ``random_state_``, ``n_features_in_``,
+    ``scaler_``, ``params_``, ``loss_curve_``, ``generation_loss_``, ``n_iter_``, ``fit_time_s_``.
     """
 
     def __init__(self, structure: str | None = None, settings: TrainSettings | None = None,
-                 random_state: int = 0):
+                 random_state: int | None = None):
         self.structure = structure
         self.settings = settings
         self.random_state = random_state
@@ -122,19 +123,21 @@ class GraspQualityRegressor(RegressorMixin, BaseEstimator):
         X, y = _check_xy(X, y)
         self.settings_ = self.settings if self.settings is not None else TrainSettings()
         self.settings_.check()
-        name = self.structure
-        if name is None:
+        if self.structure is None or self.random_state is None:
             from icrcage.config import section_defaults
 
-            name = section_defaults("learn")["best"]
+            learn = section_defaults("learn")
+        name = self.structure if self.structure is not None else learn["best"]
         self.structure_ = networks.structure(name)
+        seed = self.random_state if self.random_state is not None else learn["seed"]
+        self.random_state_ = int(seed)
         dtype = getattr(torch, self.settings_.dtype)
         self.n_features_in_ = X.shape[1]
         self.scaler_ = StandardScaler().fit(X)
         x = torch.as_tensor(self.scaler_.transform(X), dtype=dtype)
         t = torch.tensor(y, dtype=dtype)  # a copy: y may be a read-only view (pandas)
-        gen = torch.Generator().manual_seed(int(self.random_state))
-        rng = np.random.default_rng(int(self.random_state))
+        gen = torch.Generator().manual_seed(self.random_state_)
+        rng = np.random.default_rng(self.random_state_)
         t0 = time.perf_counter()
         best, self.generation_loss_ = self._evolve(x, t, gen, rng, dtype)
         t1 = time.perf_counter()
@@ -237,7 +240,7 @@ class GraspQualityRegressor(RegressorMixin, BaseEstimator):
 
         buf = io.BytesIO()
         torch.save({
-            "structure": self.structure_.name, "random_state": self.random_state,
+            "structure": self.structure_.name, "random_state": self.random_state_,
             "settings": asdict(self.settings_), "features": list(features or []),
             "params": self.params_, "scaler_mean": self.scaler_.mean_,
             "scaler_scale": self.scaler_.scale_, "loss_curve": self.loss_curve_,
@@ -253,7 +256,7 @@ class GraspQualityRegressor(RegressorMixin, BaseEstimator):
         d = torch.load(io.BytesIO(data), weights_only=False)
         model = cls(structure=d["structure"], settings=TrainSettings(**d["settings"]),
                     random_state=d["random_state"])
-        model.settings_ = model.settings
+        model.settings_, model.random_state_ = model.settings, model.random_state
         model.structure_ = networks.structure(d["structure"])
         model.params_ = d["params"]
         model.scaler_ = StandardScaler()
