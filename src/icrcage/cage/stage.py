@@ -107,7 +107,7 @@ def compute_object(section: dict, name: str, contacts: dict | None = None,
     ----------
     section : dict, the cage section (merged and checked here)
     name : str, a known object (config/objects2d/<name>.yaml) or a silhouette of ``features``
-    contacts : dict, ``features.contacts`` (``n``, ``offset``), default 100 and 0.5
+    contacts : dict, ``features.contacts`` (``n``, ``offset``), default config/features/default.yaml's
     grasps : (i, j) arrays, optional: evaluate these grasps instead of the selection
     keep_paths : bool, return every grasp's paths (for the figures and tests)
     features : dict, the ``features`` section that lists the objects (default: its defaults)
@@ -121,11 +121,12 @@ def compute_object(section: dict, name: str, contacts: dict | None = None,
     import pandas as pd
 
     from icrcage.grasp2d.contacts import contact_points
+    from icrcage.grasp2d.settings import merged as features_merged
 
     from .sources import load_object
 
     s = check_section(section)
-    contacts = {"n": 100, "offset": 0.5, **(contacts or {})}
+    contacts = {**features_merged(None)["contacts"], **(contacts or {})}
     t0 = time.perf_counter()
     obj2d = load_object(name, features)
     c = contact_points(obj2d.vertices, contacts["n"], contacts["offset"], name=name)
