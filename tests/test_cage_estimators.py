@@ -16,9 +16,15 @@ import shapely
 from icrcage.cage.model import CageObject, Formation, grasp_fingers, interpolate
 from icrcage.cage.physics import PhysicsSettings, convex_pieces, simulate
 from icrcage.cage.planning import PLANNERS, escape_queries, seed_ompl
+from icrcage.cage.settings import merged
 from icrcage.cage.stage import grasp_selection, score_fingers
 from icrcage.grasp2d.contacts import contact_points
 from icrcage.grasp2d.objects import load_known
+
+#: OMPL's own goal bias and range (None), PRM's connections and goal samples of
+#: config/cage/default.yaml: what the tests ran with before escape_queries lost its defaults
+OMPL_DEFAULTS = {"goal_bias": None, "prange": None,
+                 **{k: merged({})["planning"][k] for k in ("prm_neighbours", "prm_goal_samples")}}
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -42,7 +48,7 @@ def test_two_points_never_cage_a_convex_polygon(name):
     settings = PhysicsSettings(trials=8, max_steps=1500)
     for a, b in zip(i, j):
         f = Formation.from_fingers(obj, grasp_fingers(c.points, c.normals, a, b, 0.5, 0.0))
-        queries = escape_queries(f, "RRT", queries=4, budget=3000, seed=int(a))
+        queries = escape_queries(f, "RRT", queries=4, budget=3000, seed=int(a), **OMPL_DEFAULTS)
         assert any(q.found for q in queries), (name, a, b)
         phys = simulate(f, pieces, settings, [1, int(a), int(b)])
         assert phys.escaped.any(), (name, a, b, phys.steps)
@@ -96,7 +102,7 @@ def test_every_planner_returns_valid_paths(planner, name, radius):
         f = Formation.from_fingers(obj, grasp_fingers(c.points, c.normals, a, b, 0.5, radius),
                                    radius)
         budget = 1500 if planner == "PRM" else 600  # PRM: a roadmap over the whole box
-        for q in escape_queries(f, planner, queries=2, budget=budget, seed=a):
+        for q in escape_queries(f, planner, queries=2, budget=budget, seed=a, **OMPL_DEFAULTS):
             if q.found and len(q.path) > 1:
                 found += 1
                 _shapely_check(f, q.path, poly, radius)

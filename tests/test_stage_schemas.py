@@ -72,7 +72,8 @@ def test_an_int_stays_an_int():
      "features.silhouettes.folders.0.firs: unknown key"),
     ("features.figures.mobility=[{object:square,i:1,j:-2,rotate_deg:0}]",
      "features.figures.mobility.0.j=-2: input should be greater than or equal to 0"),
-    ("cage.planning.budget=0", "cage.planning.budget=0: input should be greater than or equal to 1"),
+    ("cage.planning.budget=0",
+     "cage.planning.budget=0: input should be greater than or equal to 1"),
     ("cage.planning.goal_bias=1.5",
      "cage.planning.goal_bias=1.5: input should be less than or equal to 1"),
     ("cage.fingers.clearance=0", "cage.fingers.clearance=0: must be > 0 (fingers with no "

@@ -316,11 +316,13 @@ def _se2_distance_pairs(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.hypot(d[:, 0], d[:, 1]) + 0.5 * dth
 
 
-def escape_queries(f: Formation, planner: str = "RRTConnect", queries: int = 4,
-                   budget: int = 300, seed=0, goal_bias: float | None = None,
-                   prange: float | None = None, prm_neighbours: int = 10,
-                   prm_goal_samples: int = 4) -> list[Query]:
+def escape_queries(f: Formation, planner: str, queries: int, budget: int, *, seed,
+                   goal_bias: float | None, prange: float | None, prm_neighbours: int,
+                   prm_goal_samples: int) -> list[Query]:
     """Run ``queries`` escape queries of ``planner`` from s0 for formation ``f``.
+
+    Every parameter is given (``cage.planning`` of config/cage/default.yaml holds the values),
+    so that no second copy of a default lives here.
 
     Parameters
     ----------

@@ -155,7 +155,8 @@ def merged(section: dict | None) -> dict:
 
 
 def check_section(section: dict | None) -> dict:
-    """The merged section, unchanged; UserError (one line naming the key) for an impossible value."""
+    """The merged section, unchanged; UserError (one line naming the key) for an impossible
+    value."""
     s = merged(section)
     CageSettings.check(s, "cage")
     return s

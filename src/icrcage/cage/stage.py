@@ -107,7 +107,8 @@ def compute_object(section: dict, name: str, contacts: dict | None = None,
     ----------
     section : dict, the cage section (merged and checked here)
     name : str, a known object (config/objects2d/<name>.yaml) or a silhouette of ``features``
-    contacts : dict, ``features.contacts`` (``n``, ``offset``), default config/features/default.yaml's
+    contacts : dict, ``features.contacts`` (``n``, ``offset``); keys left out: those of
+      config/features/default.yaml
     grasps : (i, j) arrays, optional: evaluate these grasps instead of the selection
     keep_paths : bool, return every grasp's paths (for the figures and tests)
     features : dict, the ``features`` section that lists the objects (default: its defaults)

@@ -108,7 +108,8 @@ def merged(section: dict | None) -> dict:
 
 
 def check_section(section: dict | None) -> dict:
-    """The merged section, unchanged; UserError (one line naming the key) for an impossible value."""
+    """The merged section, unchanged; UserError (one line naming the key) for an impossible
+    value."""
     s = merged(section)
     PhysicsSettings.check(s, "physics")
     return s
