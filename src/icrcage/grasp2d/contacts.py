@@ -71,7 +71,7 @@ def edge_normals(vertices: np.ndarray) -> np.ndarray:
     return np.stack([d[:, 1], -d[:, 0]], axis=1) / length[:, None]
 
 
-def contact_points(vertices: np.ndarray, n: int = 100, offset: float = 0.5,
+def contact_points(vertices: np.ndarray, n: int, offset: float | None = None,
                    name: str = "object") -> Contacts:
     """Spread ``n`` contacts evenly by arc length along a counter-clockwise polygon.
 
@@ -81,8 +81,9 @@ def contact_points(vertices: np.ndarray, n: int = 100, offset: float = 0.5,
       Counter-clockwise vertices without repeats (as :func:`~.objects.check_polygon` returns).
     n : int
       Number of contact points (the thesis: 100).
-    offset : float
-      Position of contact 0 after vertex 0, in units of the spacing, in [0, 1).
+    offset : float, optional
+      Position of contact 0 after vertex 0, in units of the spacing, in [0, 1); None:
+      ``features.contacts.offset`` of config/features/default.yaml.
     name : str
       The object, named in error messages.
 
@@ -90,6 +91,10 @@ def contact_points(vertices: np.ndarray, n: int = 100, offset: float = 0.5,
     -------
     contacts : Contacts
     """
+    if offset is None:
+        from .settings import merged
+
+        offset = merged(None)["contacts"]["offset"]
     if not isinstance(n, (int, np.integer)) or n < 3:
         raise UserError(f"{name}: need at least 3 contact points, got {n!r}")
     if not 0.0 <= float(offset) < 1.0:
