@@ -171,9 +171,11 @@ def test_documented_name_imports_and_signature_holds(name, params):
 
 
 def command_lines(doc: str) -> list[str]:
-    """Every code span of ``doc`` that is an ``icrcage <stage> ...`` command line."""
+    """Every code span of ``doc`` that is an ``icrcage <stage> ...`` command line (a Markdown
+    table's ``\\|`` read as ``|``)."""
     spans = re.findall(r"`([^`]+)`", re.sub(r"```.*?```", "", doc, flags=re.S))
-    return [" ".join(s.split()) for s in spans if re.match(r"icrcage [a-z]", s)]
+    return [" ".join(s.replace("\\|", "|").split()) for s in spans
+            if re.match(r"icrcage [a-z]", s)]
 
 
 def stage_help(stage: str) -> str:

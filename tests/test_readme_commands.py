@@ -267,3 +267,13 @@ def test_split_overrides_that_cannot_be_mended_are_one_line():
     with pytest.raises(UserError, match="No closing quotation") as exc:
         split_overrides("a=1 'b=2 c=3 d=4")
     assert "\n" not in str(exc.value)
+
+
+@pytest.mark.parametrize("page", GUIDES)
+def test_readme_command_forms_are_the_stage_clis(page):
+    """The command forms of the README's stage table (code spans ``icrcage <stage> ...``): the
+    stage exists and its --help has every option and sub-command shown (as docs/CONTRACT.md's)."""
+    from test_contract import command_lines, test_documented_command_line_is_the_stage_cli
+
+    for command in command_lines((REPO / page).read_text()):
+        test_documented_command_line_is_the_stage_cli(command)
