@@ -122,8 +122,9 @@ rule learn_figures:
     params:
         objects=",".join(LEARN_OBJECTS),
         objects_dir=lambda wildcards, input: folder_of(input.objects[0]),
-        config=learn_overrides("structures", "best_grasps", "figures", "figures_dir", "out_dir",
-                               "datasets", "combinations"),
+        # structures with best: the schema checks that best is one of them
+        config=learn_overrides("structures", "best", "best_grasps", "figures", "figures_dir",
+                               "out_dir", "datasets", "combinations"),
     conda:
         "../envs/icrcage.yaml"
     shell:
