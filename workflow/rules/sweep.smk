@@ -11,6 +11,10 @@ include: "sweep_common.smk"
 
 if SWEEP is not None:
 
+    # small tables in, small tables out: on a cluster it runs on the submit host
+    localrules:
+        sweep_summary,
+
     rule sweep_summary:
         input:
             sweep_targets(),
