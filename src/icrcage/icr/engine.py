@@ -393,9 +393,11 @@ PRUNE_MARGIN = 1e-6
 #: Least seconds between two progress lines of a cpu run (S^0, levels).
 PROGRESS_EVERY_S = 10.0
 
-#: Element pairs (i < j) per slice of the S^0 build: a 20k mesh is built in 2 slices, a 100k
-#: one in about 40, with a chance of a progress line between two.
-S0_SLICE_PAIRS = 1 << 27
+#: Element pairs (i < j) per slice of the S^0 build, with a chance of a progress line between
+#: two: a 20k mesh (2.0e8 pairs) is built in one, a 100k one in 19. Each slice is one parallel
+#: region more, measured at 8.5 ms of wall time on this 2-core VM at load 16 (tens of
+#: microseconds on a quiet machine).
+S0_SLICE_PAIRS = 1 << 28
 
 
 def s0_slices(n: int, pairs_per_slice: int | None = None):
