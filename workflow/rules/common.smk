@@ -301,6 +301,18 @@ def physics_overrides(wildcards):
     return physics_settings.job_overrides(PHYSICS, FEATURES, wildcards.object)
 
 
+def physics_correlations_overrides(wildcards, output):
+    """The physics section, its tables and figures folders those of the rule's outputs (a sweep
+    moves the correlations' files apart from the simulations', icrcage.sweep.STAGES), and where
+    the feature table is."""
+    folders = {"tables_dir": str(Path(output[0]).parent)}
+    if len(output) > 2:  # the figures
+        folders["figures_dir"] = str(Path(output[2]).parent)
+    return icfg.to_overrides("physics", {**PHYSICS, **folders}) + icfg.to_overrides(
+        "features", {"out_dir": FEATURES["out_dir"]}
+    )
+
+
 # ---- learning grasp quality (thesis 4.5): icrcage.learn, rules in learn.smk -----------------
 
 

@@ -13,8 +13,8 @@ SWEEP = (
 
 
 def sweep_profile_resources(plan):
-    """The profile's per-rule threads and resources (set-threads, set-resources: profiles/slurm)
-    for every point's copy of a rule too: Snakemake looks them up by the rule's full name
+    """The profile's per-rule threads and resources (set-threads, set-resources in
+    profiles/slurm) for the points' copies as well. Snakemake looks them up by the full name
     (`<module>_<rule>`), so without this the points' jobs got the default resources only."""
     settings = workflow.resource_settings
     for table in (settings._parsed_overwrite_resources, settings._parsed_overwrite_threads):
