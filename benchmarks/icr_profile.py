@@ -1,9 +1,9 @@
 """Where a ``cpu`` ICR run spends its time: every compiled kernel of the engine, timed from Python.
 
-Each kernel that :func:`icrcage.icr.engine._run_cpu` calls (S^0, the per-level pass, the
-transpose, the erosion, the small ones) is wrapped in a timer, the run repeated, and the median
-of each kernel's time summed over the run printed, with the run's total; what the kernels leave
-out is the Python between them (the element order, the bounds of S^0, a few numpy lines per
+Each kernel that :func:`icrcage.icr.engine._run_cpu` calls (S^0, the per-level pass with its
+erosion, the transpose with its erosion, the small ones) is wrapped in a timer, the run
+repeated, and the median of each kernel's time summed over the run printed, with the run's
+total; what the kernels leave out is the Python between them (the element order, the bounds of S^0, a few numpy lines per
 level). With ``--threads 1`` the timer is the process's CPU time (``time.process_time``), which
 a loaded machine inflates far less than wall time; with more threads it is wall time.
 
@@ -30,7 +30,7 @@ from icrcage.icr import _kernels, from_mesh, run_icr
 from icrcage.icr.engine import warm_up
 from icrcage.mesh.io import load_mesh
 
-KERNELS = ("s0_upper_pruned", "transpose_bits", "level_rows", "erode_rows", "word_best",
+KERNELS = ("s0_upper_pruned", "transpose_bits", "level_rows", "word_best",
            "best_partner", "collect_pairs")
 
 

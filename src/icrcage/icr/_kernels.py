@@ -618,9 +618,9 @@ def _transpose64(x):
         m ^= m << np.uint64(j)
 
 
-def transpose_bits(src, src_mask, dst, dst_mask, nthreads, union=False):
-    """``dst = src^T`` (``union``: ``dst = src^T | src``) for square bit matrices (n rows, w words,
-    n <= 64 w).
+def transpose_bits(src, src_mask, dst, dst_mask, nthreads, union=False, adjacency=None):
+    """``dst = src^T`` (``union``: ``dst = src^T | src``; ``adjacency``: ``dst = (E src)^T``, E
+    the erosion of :func:`_erode_row`) for square bit matrices (n rows, w words, n <= 64 w).
 
     Word masks: bit ``k`` of row ``i``'s mask (word ``k >> 6`` of ``mask[i]``, bit ``k & 63``) is
     set when word ``k`` of the row may be non-zero; every word whose bit is clear is zero. The rows
@@ -636,12 +636,19 @@ def transpose_bits(src, src_mask, dst, dst_mask, nthreads, union=False):
     src_mask, dst_mask : (n, ceil(w / 64)) uint64
     union : bool
       Also OR ``src`` into ``dst`` (S^0 = U | U^T from its upper triangle U).
+    adjacency : (indptr, indices) int64, optional
+      Erode ``src`` by the closed 1-ring along its rows while reading it (the tiles of ``src``
+      bound those of its erosion, which lies within it); not with ``union``.
     """
-    _transpose_bits(src, src_mask, dst, dst_mask, int(nthreads), bool(union))
+    erode = adjacency is not None
+    if not erode:
+        adjacency = (np.zeros(src.shape[0] + 1, np.int64), np.zeros(0, np.int64))
+    _transpose_bits(src, src_mask, dst, dst_mask, int(nthreads), bool(union), erode,
+                    adjacency[0], adjacency[1])
 
 
 @njit(parallel=True, cache=True)
-def _transpose_bits(src, src_mask, dst, dst_mask, nthreads, union):
+def _transpose_bits(src, src_mask, dst, dst_mask, nthreads, union, erode, adj_ptr, adj_idx):
     n, w = src.shape
     mw = src_mask.shape[1]
     # tiles[xb, mk]: the masks of source block-row xb (64 rows) together, bit yb: tile (xb, yb)
@@ -680,6 +687,9 @@ def _transpose_bits(src, src_mask, dst, dst_mask, nthreads, union):
                     word = ZERO
                     if s0 + r < s1:
                         word = src[s0 + r, yb]  # zero outside the masks
+                        if erode:
+                            for q in range(adj_ptr[s0 + r], adj_ptr[s0 + r + 1]):
+                                word &= src[adj_idx[q], yb]
                     block[r] = word
                     if word != ZERO:
                         nonzero = True
@@ -704,7 +714,13 @@ def _transpose_bits(src, src_mask, dst, dst_mask, nthreads, union):
 
 @njit(inline="always", cache=True)
 def _erode_row(src, src_mask, adj_ptr, adj_idx, dst, dst_mask, i, cand):
-    """Row ``i`` of :func:`erode_rows` (``cand``: (mw,) uint64 scratch)."""
+    """``dst_i = src_i & AND of src_j`` over the neighbours j of i, with the word masks.
+
+    The neighbourhood includes ``i``: one erosion step by the closed 1-ring along the rows. Only
+    the words in the AND of the rows' masks can be non-zero. ``dst_mask`` holds the old content
+    of ``dst`` on entry and the exact mask of the new row on return (``cand``: (mw,) uint64
+    scratch).
+    """
     mw = src_mask.shape[1]
     for mk in range(mw):
         m = src_mask[i, mk]
@@ -733,28 +749,6 @@ def _erode_row(src, src_mask, adj_ptr, adj_idx, dst, dst_mask, i, cand):
 
 #: Rows per chunk of the row kernels' self-scheduled work (:func:`set_threads`).
 ROW_CHUNK = 32
-
-
-@njit(parallel=True, cache=True)
-def erode_rows(src, src_mask, adj_ptr, adj_idx, dst, dst_mask, nthreads):
-    """``dst_i = src_i & AND of src_j`` over the neighbours j of i, with the word masks.
-
-    The neighbourhood includes ``i``: one erosion step by the closed 1-ring along the rows. Only
-    the words in the AND of the rows' masks can be non-zero. ``dst_mask`` holds the old content
-    of ``dst`` on entry and the exact masks of the new rows on return.
-    """
-    n = src.shape[0]
-    mw = src_mask.shape[1]
-    chunks = (n + ROW_CHUNK - 1) // ROW_CHUNK
-    counter = np.zeros(1, np.int64)
-    for t in prange(nthreads):
-        cand = np.empty(mw, np.uint64)
-        while True:
-            chunk = _next_chunk(counter)
-            if chunk >= chunks:
-                break
-            for i in range(chunk * ROW_CHUNK, min(n, (chunk + 1) * ROW_CHUNK)):
-                _erode_row(src, src_mask, adj_ptr, adj_idx, dst, dst_mask, i, cand)
 
 
 @njit(parallel=True, cache=True)
@@ -903,13 +897,14 @@ def best_partner(pairs, mask, size, order, a, n_b):
 
 
 @njit(parallel=True, cache=True)
-def level_rows(pairs, mask, size, order, top_size, top_bit, element_key, row_count, row_key,
-               row_best, adj_ptr, adj_idx, prev, prev_ptr, prev_len, cur, cur_ptr, cur_len, nxt,
-               nxt_ptr, nxt_len, nxt_cap, size_next, eroded, e_mask, nthreads):
-    """One pass over the rows for a level: the level's ICRs (:func:`_scan_row` of P_h), the ball
-    sizes of level h + 1 (:func:`_grow_ring`) and the first erosion of P_h (:func:`_erode_row`
-    of ``pairs`` into ``eroded``), row by row in the same loop: one parallel region and one read
-    of each row instead of three.
+def level_rows(src, src_mask, erode, pairs, mask, size, order, top_size, top_bit, element_key,
+               row_count, row_key, row_best, adj_ptr, adj_idx, prev, prev_ptr, prev_len, cur,
+               cur_ptr, cur_len, nxt, nxt_ptr, nxt_len, nxt_cap, size_next, nthreads):
+    """One pass over the rows for a level: with ``erode``, P_h's rows first (``pairs`` = E
+    ``src``, :func:`_erode_row`: ``src`` = (E P_{h-1})^T, so that P_h = E (E P_{h-1})^T);
+    then, on each row in the same loop, the level's ICRs (:func:`_scan_row` of P_h) and the
+    ball sizes of level h + 1 (:func:`_grow_ring`): one parallel region per level besides the
+    transpose. Without ``erode`` ``pairs`` holds P_h already (S^0 at h = 0).
 
     Per row ``a`` (engine order): ``row_count`` its partners, ``row_best`` their largest ball
     size, ``row_key`` its best 3Q (-1 when it has no partner); ``element_key`` (caller's order,
@@ -929,6 +924,8 @@ def level_rows(pairs, mask, size, order, top_size, top_bit, element_key, row_cou
             if chunk >= chunks:
                 break
             for i in range(chunk * ROW_CHUNK, min(n, (chunk + 1) * ROW_CHUNK)):
+                if erode:
+                    _erode_row(src, src_mask, adj_ptr, adj_idx, pairs, mask, i, cand)
                 count, best_n = _scan_row(pairs, mask, size, top_size, top_bit, i)
                 row_count[i] = count
                 row_best[i] = best_n
@@ -945,7 +942,6 @@ def level_rows(pairs, mask, size, order, top_size, top_bit, element_key, row_cou
                     nxt_len[i] = 0
                     nxt_cap[i] = 0
                 row_key[i] = key
-                _erode_row(pairs, mask, adj_ptr, adj_idx, eroded, e_mask, i, cand)
 
 
 def set_threads(threads: int) -> int:

@@ -522,10 +522,11 @@ def _run_cpu(el: Elements, theta_deg, cos2, threads, limit, found=None, max2=mat
         nxt_ptr = np.cumsum(room) - room
         total = int(nxt_ptr[-1] + room[-1]) if n else 0
         nxt = spare if spare.size >= max(total, 1) else np.empty(max(total, 1), np.int64)
-        # one pass: this level's ICRs (scan), the next ball sizes (rings), E P_h into scratch
-        k.level_rows(pairs, mask, size_h, order, top_size, top_bit, element_key, row_count,
-                     row_key, row_best, adj_ptr, adj_idx, *prev, *cur, nxt, nxt_ptr, nxt_len,
-                     nxt_room, size_next, scratch, s_mask, threads)
+        # one pass: P_h = E (E P_{h-1})^T from scratch (h > 0), its ICRs (scan), the next ball
+        # sizes (rings)
+        k.level_rows(scratch, s_mask, h > 0, pairs, mask, size_h, order, top_size, top_bit,
+                     element_key, row_count, row_key, row_best, adj_ptr, adj_idx, *prev, *cur,
+                     nxt, nxt_ptr, nxt_len, nxt_room, size_next, threads)
         count = int(row_count.sum()) // 2
         if count == 0:
             if h > 0:
@@ -554,12 +555,9 @@ def _run_cpu(el: Elements, theta_deg, cos2, threads, limit, found=None, max2=mat
         if np.array_equal(size_next[paired], size_h[paired]):
             saturated = True
             break
-        # P_{h+1} = E (E P_h)^T, E = erosion of the rows by the closed 1-ring (E P_h is in
-        # scratch already).
-        k.transpose_bits(scratch, s_mask, pairs, mask, threads)
-        k.erode_rows(pairs, mask, adj_ptr, adj_idx, scratch, s_mask, threads)
-        pairs, scratch = scratch, pairs
-        mask, s_mask = s_mask, mask
+        # P_{h+1} = E (E P_h)^T, E = erosion of the rows by the closed 1-ring: (E P_h)^T into
+        # scratch now, the outer E in the next level's pass
+        k.transpose_bits(pairs, mask, scratch, s_mask, threads, adjacency=(adj_ptr, adj_idx))
         spare = prev[0]
         prev, cur = cur, (nxt, nxt_ptr, nxt_len.copy())
         room = nxt_room.copy()
