@@ -73,10 +73,13 @@ def example_labels(path: Path, per_object: int = 60) -> None:
     from icrcage.grasp2d.features import compute_features
     from icrcage.grasp2d.objects import load_known
 
+    from icrcage.config import section_defaults
+
+    n = section_defaults("features")["contacts"]["n"]  # 100, the feature table's contacts
     rng = np.random.default_rng(SEED)
     rows = ["object,i,j,label"]
     for obj in load_known(["square", "circle"], HERE.parents[1] / "config" / "objects2d"):
-        contacts = contact_points(obj.vertices, name=obj.name)
+        contacts = contact_points(obj.vertices, n, name=obj.name)
         i, j = grasp_pairs(contacts.n)
         pick = np.sort(rng.choice(i.size, per_object, replace=False))
         table = compute_features(shapely.Polygon(obj.vertices), contacts, pairs=(i[pick], j[pick]))
