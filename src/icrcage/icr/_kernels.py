@@ -5,11 +5,24 @@ word ``j >> 6`` (least significant bit first). Every kernel here is deterministi
 write disjoint rows only, so their results do not depend on the number of threads.
 
 Numba is imported by this module only; :mod:`icrcage.icr.engine` imports it when an ICR is run.
+
+Numba's threads (its OpenMP layer) are told to sleep as soon as they wait
+(``OMP_WAIT_POLICY=PASSIVE``, unless the environment sets it): by default a thread that ends
+its share of a parallel region spins for a while, and on a shared machine it takes the core
+the other thread needs (measured on this project's 2-core VM at load 7-8, ~20k banana and
+sphere, 2 threads against 1: a speed-up of 0.53-0.79 spinning, 0.78-1.10 passive; the banana
+with 2 threads 694-698 -> 359-370 ms). A passive wait costs microseconds per region, of which a
+run has two per level.
 """
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
+
+# before numba's threading layer (libgomp) starts, which reads it once
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 try:
     import numba
