@@ -46,7 +46,7 @@ class Section(BaseModel):
 def error_line(exc: ValidationError, key: str) -> str:
     """``cage.planning.budget=0: must be >= 1``-style line for the first error of ``exc``."""
     err = exc.errors(include_url=False)[0]
-    path = ".".join([key, *(str(p) for p in err["loc"])])
+    path = ".".join([key, *(str(p) for p in err["loc"] if not _is_type_tag(p))])
     kind, message = err["type"], err["msg"]
     if kind == "missing":
         return f"{path}: missing (every key of the section must be set in config/<stage>/default.yaml)"
@@ -57,6 +57,18 @@ def error_line(exc: ValidationError, key: str) -> str:
             message = message[len(prefix):]
     message = message[:1].lower() + message[1:]
     return f"{path}={err.get('input')!r}: {message}" if "input" in err else f"{path}: {message}"
+
+
+#: the names pydantic gives the members of a union in an error's location
+_TYPE_TAGS = {"str", "int", "float", "bool", "none", "list", "dict", "tuple", "literal", "[key]"}
+
+
+def _is_type_tag(part: object) -> bool:
+    """Whether ``part`` of an error's location is pydantic's label of a union member or of a
+    mapping's key (``list[str]``, ``function-after[_theta(), float]``, ``[key]``), not a key."""
+    if not isinstance(part, str):
+        return False
+    return part in _TYPE_TAGS or ("[" in part and part.endswith("]")) or part.startswith("function-")
 
 
 def required_fields(schema: type[BaseModel], prefix: str = "") -> list[str]:

@@ -28,12 +28,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from icrcage.schemas import compose as compose_tree
 from icrcage import config as icfg
 from icrcage.errors import UserError
+from icrcage.schemas import compose as compose_tree
+# where the stage folders of every sweep live (shared between sweeps, too)
+from icrcage.sweep_runs import STAGES_DIR
 
-#: Where the stage folders of every sweep live (shared between sweeps, too).
-STAGES_DIR = "results/sweeps/stages"
 #: The folder of one sweep: its points' links, summary and figures.
 SWEEPS_DIR = "results/sweeps"
 

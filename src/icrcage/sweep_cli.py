@@ -15,11 +15,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from icrcage.schemas import compose as compose_tree
 from icrcage import config as icfg
 from icrcage import sweep as sweeps
 from icrcage.cli import run_stage_cli
 from icrcage.errors import UserError
+from icrcage.schemas import compose as compose_tree
 
 
 def _parser() -> argparse.ArgumentParser:

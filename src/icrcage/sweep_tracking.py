@@ -32,11 +32,10 @@ from pathlib import Path
 
 from icrcage import sweep as sweeps
 from icrcage import tracking
+from icrcage.sweep_runs import RUNS_FILE, job_parent, job_points, read_runs
 
-#: The file of a sweep's run ids (under its folder).
-RUNS_FILE = "mlflow_runs.json"
-#: A stage folder on a job's command line.
-_FOLDER = re.compile(rf"{re.escape(sweeps.STAGES_DIR)}/([A-Za-z_]+-[0-9a-f]{{10}})")
+__all__ = ["RUNS_FILE", "job_parent", "job_points", "point_tags", "read_runs", "runs_file",
+           "start_point_runs"]
 
 
 def runs_file(plan: sweeps.Sweep, root: Path = Path(".")) -> Path:
@@ -79,37 +78,3 @@ def start_point_runs(plan: sweeps.Sweep, parent_id: str,
                                "folders": folders}, indent=1))
     os.replace(tmp, path)
     return path
-
-
-def read_runs(path: str | os.PathLike | None = None) -> dict | None:
-    """The runs file named by ``path`` or ``$ICRCAGE_SWEEP_RUNS`` (None: no sweep, or no file)."""
-    path = path or os.environ.get(tracking.ENV_SWEEP_RUNS)
-    if not path:
-        return None
-    try:
-        return json.loads(Path(path).read_text())
-    except (OSError, ValueError):
-        return None
-
-
-def job_points(runs: Mapping, argv: Sequence[str]) -> list[str]:
-    """The points that need a job: those using every stage folder on its command line (its
-    inputs' and outputs' folders); every point when it names none."""
-    folders = [f for f in dict.fromkeys(_FOLDER.findall(" ".join(argv))) if f in runs["folders"]]
-    points = list(runs["points"])
-    for folder in folders:
-        points = [p for p in points if p in runs["folders"][folder]]
-    return points
-
-
-def job_parent(default: str | None, argv: Sequence[str] | None = None) -> tuple[str | None, dict]:
-    """The run a stage job's run nests under, and its tags: the run of the one point that needs
-    the job, else ``default`` (the invocation's run) with tag ``icrcage.sweep.points`` naming
-    the points that share the job. (The point runs alone carry ``icrcage.sweep.point``.)"""
-    runs = read_runs()
-    if runs is None:
-        return default, {}
-    points = job_points(runs, sys.argv if argv is None else argv)
-    if len(points) == 1:
-        return runs["points"][points[0]], {}
-    return default, {"icrcage.sweep.points": ",".join(points)}

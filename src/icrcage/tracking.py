@@ -48,12 +48,13 @@ from pathlib import Path
 from typing import Any, TypeVar
 from urllib.parse import parse_qsl, urlencode
 
+# a config sweep's runs file (icrcage.sweep_runs): a job's run nests under its point's run
+from icrcage.sweep_runs import ENV_SWEEP_RUNS, job_parent
+
 #: Parent run id for nested stage runs (set by the Snakefile for its jobs).
 ENV_PARENT = "ICRCAGE_PARENT_RUN_ID"
 #: ``0``/``false``/``off`` turns tracking off.
 ENV_ENABLED = "ICRCAGE_TRACKING"
-#: A config sweep's run ids (icrcage.sweep_tracking): a job's run nests under its point's run.
-ENV_SWEEP_RUNS = "ICRCAGE_SWEEP_RUNS"
 #: MLflow's own variable; overrides ``tracking.uri``.
 ENV_URI = "MLFLOW_TRACKING_URI"
 #: Set by Slurm in a job; a stage run inside one is tagged ``slurm.job_id`` with it.
@@ -433,8 +434,6 @@ def stage_run(
     parent = os.environ.get(ENV_PARENT) or None
     sweep_tags: dict[str, str] = {}
     if os.environ.get(ENV_SWEEP_RUNS):  # a sweep's job: under the run of the point it serves
-        from icrcage.sweep_tracking import job_parent
-
         parent, sweep_tags = job_parent(parent)
     if parent:
         experiment_id = _retry(c.get_run, parent).info.experiment_id

@@ -28,8 +28,8 @@ import logging
 import sys
 from pathlib import Path
 
-from icrcage.schemas import compose as compose_tree
 from icrcage.errors import UserError
+from icrcage.schemas import compose as compose_tree
 
 STEPS = ("cv", "predict", "tables", "figures", "all")
 

@@ -14,8 +14,8 @@ from __future__ import annotations
 import logging
 import sys
 
-from icrcage.schemas import compose as compose_tree
 from icrcage.errors import UserError
+from icrcage.schemas import compose as compose_tree
 
 __all__ = ["main", "parse_args", "mesh_config"]
 
