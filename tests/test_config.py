@@ -68,8 +68,8 @@ def test_quick_is_small(quick):
 
 def test_override_reaches_stage_section():
     cfg = icfg.compose(["experiment=quick", "icr.thetas=[10,20,30]", "mesh.target_faces=500"])
-    assert icfg.stage(cfg, "icr")["thetas"] == [10, 20, 30]
-    assert icfg.stage(cfg, "mesh")["target_faces"] == 500
+    assert icfg.section(cfg, "icr")["thetas"] == [10, 20, 30]
+    assert icfg.section(cfg, "mesh")["target_faces"] == 500
     cfg = icfg.compose(icfg.split_overrides("experiment=quick 'icr.timing.backends=[cpu-t1]'"))
     assert cfg["icr"]["timing"]["backends"] == ["cpu-t1"]
     assert icfg.icr_variants(cfg["icr"]) == ["cpu-t2", "cpu-t1"]
@@ -203,9 +203,9 @@ def test_config_cache_off(tmp_path, monkeypatch):
 
 
 def test_stage_section(paper):
-    assert icfg.stage(paper, "icr") is not paper["icr"] and icfg.stage(paper, "icr") == paper["icr"]
+    assert icfg.section(paper, "icr") is not paper["icr"] and icfg.section(paper, "icr") == paper["icr"]
     with pytest.raises(UserError, match="no section 'nope'"):
-        icfg.stage(paper, "nope")
+        icfg.section(paper, "nope")
 
 
 def test_variants_and_labels():

@@ -122,7 +122,7 @@ def test_the_paper_presets_ten_mpeg7_silhouettes():
 
     from icrcage import config as icfg
 
-    section = icfg.stage(icfg.compose([], config_dir=REPO / "config"), "features")
+    section = icfg.section(icfg.compose([], config_dir=REPO / "config"), "features")
     [entry] = section["silhouettes"]["folders"]
     assert entry["path"] == "data/mpeg7" and entry["required"] is True
     sums = dict(reversed(line.split()) for line in (MPEG7 / "SHA256SUMS").read_text().splitlines())

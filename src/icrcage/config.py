@@ -128,7 +128,7 @@ def section_defaults(name: str, config_dir: str | os.PathLike | None = None) -> 
     import copy
 
     tree = compose_unchecked((), config_dir)
-    return copy.deepcopy(stage(tree, name))
+    return copy.deepcopy(section(tree, name))
 
 
 def _hydra_compose(root: Path, overrides: list[str]) -> dict:
@@ -220,14 +220,14 @@ def merge_defaults(defaults: Mapping[str, Any], section: Mapping[str, Any] | Non
     return out
 
 
-def stage(cfg: Mapping[str, Any], name: str) -> dict:
+def section(cfg: Mapping[str, Any], name: str) -> dict:
     """The section of one stage (``mesh``, ``icr``, ``report``, ``tracking``, or any other
     top-level group of the tree) as a plain dict."""
-    section = cfg.get(name)
-    if not isinstance(section, Mapping):
+    value = cfg.get(name)
+    if not isinstance(value, Mapping):
         known = [k for k, v in cfg.items() if isinstance(v, Mapping)]
         raise UserError(f"config: no section {name!r} (sections: {', '.join(known)})")
-    return dict(section)
+    return dict(value)
 
 
 # --------------------------------------------------------------------------------------------

@@ -45,7 +45,7 @@ def _body(argv: list[str], log) -> int:
         return 0
     from icrcage.sweep_summary import write_summary
 
-    tracking = icfg.stage(compose_tree(base), "tracking")
+    tracking = icfg.section(compose_tree(base), "tracking")
     write_summary(plan, Path(args.out or plan.dir), tracking_section=tracking)
     return 0
 

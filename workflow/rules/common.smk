@@ -47,13 +47,13 @@ CONFIG_DIR = Path(workflow.basedir) / "config"
 OVERRIDES = checked(icfg.split_overrides, config.get("overrides", ""))
 CFG = checked(schemas.compose, OVERRIDES, config_dir=CONFIG_DIR)
 checked(icfg.validate_dag, CFG)
-MESH = icfg.stage(CFG, "mesh")
-ICR = icfg.stage(CFG, "icr")
-REPORT = icfg.stage(CFG, "report")
-TRACKING = icfg.stage(CFG, "tracking")
-FEATURES = icfg.stage(CFG, "features")
-CAGE = icfg.stage(CFG, "cage")
-LEARN = icfg.stage(CFG, "learn")
+MESH = icfg.section(CFG, "mesh")
+ICR = icfg.section(CFG, "icr")
+REPORT = icfg.section(CFG, "report")
+TRACKING = icfg.section(CFG, "tracking")
+FEATURES = icfg.section(CFG, "features")
+CAGE = icfg.section(CFG, "cage")
+LEARN = icfg.section(CFG, "learn")
 
 # Stage CLIs that compose the tree themselves read this same folder.
 os.environ.update({icfg.ENV_CONFIG_DIR: str(CONFIG_DIR)})
@@ -280,7 +280,7 @@ def features_cage_overrides():
 
 from icrcage.physics import settings as physics_settings  # noqa: E402
 
-PHYSICS = icfg.stage(CFG, "physics")
+PHYSICS = icfg.section(CFG, "physics")
 PHYSICS_ON = bool(PHYSICS["enabled"])
 # role -> files: tables (one per object of the feature table, or of physics.objects), figures
 PHYSICS_FILES = checked(physics_settings.output_files, PHYSICS, FEATURES)

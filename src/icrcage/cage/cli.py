@@ -37,7 +37,7 @@ def _run(argv: list[str], log: logging.Logger) -> int:
     own, overrides, quiet = parse_stage_args(argv, USAGE, keys=("object",))
     log.setLevel(logging.WARNING if quiet else logging.INFO)
     cfg = compose_tree(overrides)
-    section = check_section(config.stage(cfg, "cage"))
+    section = check_section(config.section(cfg, "cage"))
     features = cfg.get("features") or {}
     for name in own.get("object") or object_names(section, features):
         run_object(section, name, contacts=(features.get("contacts") or None),

@@ -205,10 +205,10 @@ def run_stage(overrides: list[str], meshes: str | None = None,
 
     cfg = compose_tree(overrides)
     icfg.validate_dag(cfg)
-    icr = icfg.stage(cfg, "icr")
-    meshes = meshes or icfg.stage(cfg, "mesh").get("out_dir") or "results/meshes"
+    icr = icfg.section(cfg, "icr")
+    meshes = meshes or icfg.section(cfg, "mesh").get("out_dir") or "results/meshes"
     out = out or icr.get("out_dir") or "results/icr"
-    objects = list(icr["objects"] or object_names(icfg.stage(cfg, "mesh")))
+    objects = list(icr["objects"] or object_names(icfg.section(cfg, "mesh")))
     missing = [o for o in objects if not (Path(meshes) / f"{o}.ply").exists()]
     if missing:
         raise UserError(f"{meshes}: no prepared mesh for {', '.join(missing)} "
@@ -257,10 +257,10 @@ def mesh_settings(overrides: list[str]) -> dict:
                             f"{', '.join(k + '=' for k in MESH_KEYS)}); without MESH, "
                             "`icrcage icr KEY=VALUE ...` runs the whole stage")
         given.append(key)
-    from ..config import stage
+    from ..config import section
     from ..schemas import compose as compose_tree
 
-    icr = stage(compose_tree(overrides), "icr")
+    icr = section(compose_tree(overrides), "icr")
     return {MESH_KEYS[key]: icr[key.split(".", 1)[1]] for key in given}
 
 

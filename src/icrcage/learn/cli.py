@@ -88,7 +88,7 @@ def run(args) -> None:
     from .tables import run_tables
 
     cfg = compose_tree(args.overrides)
-    learn, features = config.stage(cfg, "learn"), config.stage(cfg, "features")
+    learn, features = config.section(cfg, "learn"), config.section(cfg, "features")
     tracking = cfg.get("tracking")
     table = args.table or str(Path(features.get("out_dir", "results/features")) / "features.parquet")
     objects_dir = args.objects_dir or features.get("objects_dir", "results/objects2d")

@@ -40,7 +40,7 @@ def mesh_config(overrides: list[str]) -> dict:
     """The ``mesh`` section of the config tree after ``overrides`` (Hydra, :mod:`icrcage.config`)."""
     from icrcage import config
 
-    return config.stage(compose_tree(list(overrides)), "mesh")
+    return config.section(compose_tree(list(overrides)), "mesh")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -42,7 +42,7 @@ def _run(argv: list[str], log: logging.Logger) -> int:
     own, overrides, quiet = parse_stage_args(argv, USAGE, keys=("object",))
     log.setLevel(logging.WARNING if quiet else logging.INFO)
     cfg = compose_tree(overrides)
-    section = check_section(config.stage(cfg, "physics"))
+    section = check_section(config.section(cfg, "physics"))
     features = cfg.get("features") or {}
     if step == "correlations":
         from icrcage.physics.correlations import run_correlations

@@ -49,9 +49,9 @@ def load_tree(overrides: Sequence[str]) -> dict:
 
 def load_cfg(overrides: Sequence[str]) -> dict:
     """The effective report settings for these ``key=value`` overrides."""
-    from icrcage.config import stage
+    from icrcage.config import section as config_section
 
-    return report_cfg(stage(load_tree(overrides), "report"))
+    return report_cfg(config_section(load_tree(overrides), "report"))
 
 
 def _run(fn, argv: Sequence[str]) -> int:
@@ -97,7 +97,7 @@ def _parse(parser: argparse.ArgumentParser, argv: list[str], usage: str,
 
 
 def _tables(argv: list[str]) -> None:
-    from icrcage.config import stage
+    from icrcage.config import section as config_section
     from icrcage.report.tables import make_tables
     from icrcage.tracking import stage_run
 
@@ -109,13 +109,13 @@ def _tables(argv: list[str]) -> None:
     p.add_argument("--meshes", type=Path, default=None,
                    help="processed meshes folder (<object>.ply): check the summaries' triangle counts")
     args, _, tree = _parse(p, argv, TABLES_USAGE)
-    cfg = report_cfg(stage(tree, "report"))
-    summaries = args.summaries or folder(stage(tree, "icr"), "out_dir", "icr.out_dir",
+    cfg = report_cfg(config_section(tree, "report"))
+    summaries = args.summaries or folder(config_section(tree, "icr"), "out_dir", "icr.out_dir",
                                          "results/icr")
     out = args.out or folder(cfg, "tables_dir", "report.tables_dir", "results/tables")
     meshes = args.meshes
     if meshes is None and args.summaries is None:  # the key=value form: the configured meshes
-        meshes = folder(stage(tree, "mesh"), "out_dir", "mesh.out_dir", "results/meshes")
+        meshes = folder(config_section(tree, "mesh"), "out_dir", "mesh.out_dir", "results/meshes")
         if not meshes.is_dir():
             log.info("%s: no such folder, the summaries' triangle counts are not checked", meshes)
             meshes = None
@@ -131,12 +131,12 @@ def _tables(argv: list[str]) -> None:
 def figure_objects(tree: dict) -> list[str]:
     """The objects ``icrcage figures`` draws by default: ``report.figures.objects``, else every
     ICR object (``icr.objects``, else the mesh section's)."""
-    from icrcage.config import stage
+    from icrcage.config import section as config_section
     from icrcage.mesh.sources import object_names
 
-    figures = report_cfg(stage(tree, "report")).get("figures") or {}
-    icr = stage(tree, "icr")
-    return list(figures.get("objects") or icr.get("objects") or object_names(stage(tree, "mesh")))
+    figures = report_cfg(config_section(tree, "report")).get("figures") or {}
+    icr = config_section(tree, "icr")
+    return list(figures.get("objects") or icr.get("objects") or object_names(config_section(tree, "mesh")))
 
 
 def _figures(argv: list[str]) -> None:
@@ -154,15 +154,15 @@ def _figures(argv: list[str]) -> None:
                         "icr.out_dir/NAME/theta<icr.figure_theta>/<main variant>)")
     p.add_argument("--out", type=Path, default=None, help="alias of report.figures_dir=DIR")
     args, own, tree = _parse(p, argv, FIGURES_USAGE, keys=("object",))
-    cfg = report_cfg(icfg.stage(tree, "report"))
-    icr = icfg.stage(tree, "icr")
+    cfg = report_cfg(icfg.section(tree, "report"))
+    icr = icfg.section(tree, "icr")
     names = ([args.name] if args.name else []) + own.get("object", [])
     names = names or figure_objects(tree)
     if len(names) != 1 and (args.mesh or args.icr):
         raise UserError(f"--mesh/--icr name one object's files, but {len(names)} objects "
                         f"are drawn ({', '.join(names)}): name one with object=NAME")
     out = args.out or folder(cfg, "figures_dir", "report.figures_dir", "results/figures")
-    meshes = folder(icfg.stage(tree, "mesh"), "out_dir", "mesh.out_dir",
+    meshes = folder(icfg.section(tree, "mesh"), "out_dir", "mesh.out_dir",
                     "results/meshes")
     icr_root = folder(icr, "out_dir", "icr.out_dir", "results/icr")
     run_dir = Path(f"theta{icfg.theta_label(icr['figure_theta'])}", icfg.main_variant(icr))

@@ -84,8 +84,8 @@ def _run(argv: list[str], log: logging.Logger) -> int:
     from .settings import check_section, plan_path
 
     cfg = compose_tree(overrides)
-    survey = check_section(config.stage(cfg, "survey"))
-    features, learn = config.stage(cfg, "features"), config.stage(cfg, "learn")
+    survey = check_section(config.section(cfg, "survey"))
+    features, learn = config.section(cfg, "features"), config.section(cfg, "learn")
     tracking = cfg.get("tracking")
     table = args.table or str(Path(features["out_dir"]) / "features.parquet")
     predictions = args.predictions or str(Path(learn["out_dir"]) / "predictions"
