@@ -10,7 +10,7 @@ below load their module on first use.
 
 from __future__ import annotations
 
-import importlib
+from icrcage.lazy import exports
 
 _EXPORTS = {
     "Elements": "elements",
@@ -26,14 +26,4 @@ _EXPORTS = {
     "stable_set": "regions",
 }
 
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str):
-    if name in _EXPORTS:
-        return getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(list(globals()) + __all__)
+__all__, __getattr__, __dir__ = exports(__name__, _EXPORTS, globals())

@@ -18,7 +18,7 @@ Importing this package is cheap; the names below load their module on first use.
 
 from __future__ import annotations
 
-import importlib
+from icrcage.lazy import exports
 
 _EXPORTS = {
     "object_names": "sources",
@@ -35,14 +35,4 @@ _EXPORTS = {
     "run_mesh_stage": "prepare",
 }
 
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str):
-    if name in _EXPORTS:
-        return getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(list(globals()) + __all__)
+__all__, __getattr__, __dir__ = exports(__name__, _EXPORTS, globals())
