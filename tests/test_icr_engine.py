@@ -127,6 +127,9 @@ def test_a_long_run_logs_its_progress_and_finds_the_same(monkeypatch, caplog):
     monkeypatch.setattr(engine, "S0_SLICE_PAIRS", 5000)
     monkeypatch.setattr(engine, "PROGRESS_EVERY_S", 0.0)
     with caplog.at_level(logging.INFO, logger="icrcage.icr"):
+        # only this run's lines: an earlier test may have left the loggers at INFO, and then the
+        # first run's closing lines are captured too
+        caplog.clear()
         sliced = run_icr(el, 20.0, backend="cpu", threads=2)
     assert_same_result(whole, sliced)
     lines = [r.getMessage() for r in caplog.records]

@@ -134,8 +134,9 @@ def test_quick_dag_and_sweeps():
 @pytest.mark.parametrize("overrides,message", [
     ("icr.thetas=[10,95]", "icr.thetas.1=95: outside (0, 90) degrees"),
     ("icr.figure_theta=15", "icr.figure_theta=15: must be one of icr.thetas=[10, 20]"),
-    ("learn.folds=1", "learn.folds=1: must be an integer >= 2"),
-    ("learn.predict.fallback=maybe", "learn.predict.fallback='maybe': expected true or false"),
+    ("learn.folds=1", "learn.folds=1: input should be greater than or equal to 2"),
+    ("learn.predict.fallback=maybe",
+     "learn.predict.fallback='maybe': input should be a valid boolean"),
     ("cage.objects=[teapot]", "cage.objects: teapot not among the known 2D objects"),
     ("features.labels.files=[nope.csv]", "features.labels.files: nope.csv: no such file"),
 ])

@@ -301,16 +301,22 @@ def physics_overrides(wildcards):
     return physics_settings.job_overrides(PHYSICS, FEATURES, wildcards.object)
 
 
-def physics_correlations_overrides(wildcards, output):
-    """The physics section, its tables and figures folders those of the rule's outputs (a sweep
-    moves the correlations' files apart from the simulations', icrcage.sweep.STAGES), and where
-    the feature table is."""
+def physics_correlations_overrides(wildcards):
+    """The physics section but its folders, and where the feature table is (Snakemake's params
+    trigger tracks these; it leaves out params derived from output paths)."""
+    section = {k: v for k, v in PHYSICS.items() if k not in ("tables_dir", "figures_dir")}
+    return icfg.to_overrides("physics", section) + icfg.to_overrides(
+        "features", {"out_dir": FEATURES["out_dir"]}
+    )
+
+
+def physics_correlations_folders(wildcards, output):
+    """The tables and figures folders, those of the rule's outputs (a sweep moves the
+    correlations' files apart from the simulations', icrcage.sweep.STAGES)."""
     folders = {"tables_dir": str(Path(output[0]).parent)}
     if len(output) > 2:  # the figures
         folders["figures_dir"] = str(Path(output[2]).parent)
-    return icfg.to_overrides("physics", {**PHYSICS, **folders}) + icfg.to_overrides(
-        "features", {"out_dir": FEATURES["out_dir"]}
-    )
+    return icfg.to_overrides("physics", folders)
 
 
 # ---- learning grasp quality (thesis 4.5): icrcage.learn, rules in learn.smk -----------------

@@ -51,7 +51,8 @@ rule physics_correlations:
         "results/logs/physics_correlations/correlations.log",
     params:
         config=physics_correlations_overrides,
+        folders=physics_correlations_folders,
     conda:
         "../envs/icrcage.yaml"
     shell:
-        "icrcage physics correlations {params.config:q} > {log:q} 2>&1"
+        "icrcage physics correlations {params.config:q} {params.folders:q} > {log:q} 2>&1"
