@@ -377,3 +377,25 @@ def test_stage_runs_nest_under_their_points_run(tmp_path, monkeypatch):
         run = c.get_run(point_runs[pt.name])
         assert run.info.status == "FINISHED"
         assert run.data.metrics["table6.N_t1.loss"] == pytest.approx(0.1 * k)
+
+
+def test_sweep_command_takes_the_config_names_or_the_flags(capsys):
+    """`icrcage sweep plan sweep=... overrides=... sweep_name=...` (Snakemake's --config names)
+    lists the same points as the flag form; a word that is neither is one `error:` line, rc 2."""
+    from icrcage import cli
+
+    words = ["sweep=learn.folds=3,5", "overrides=experiment=quick", "sweep_name=folds"]
+    assert cli.main(["sweep", "plan", *words]) == 0
+    by_keys = capsys.readouterr().out
+    assert cli.main(["sweep", "plan", "--sweep", "learn.folds=3,5", "--overrides",
+                     "experiment=quick", "--name", "folds"]) == 0
+    assert capsys.readouterr().out == by_keys
+    assert "folds=3" in by_keys and "folds=5" in by_keys
+    # a flag wins over its key
+    assert cli.main(["sweep", "plan", *words, "--name", "other"]) == 0
+    assert "other" in capsys.readouterr().out
+    assert cli.main(["sweep", "plan", "sweep=learn.folds=3,5", "learn.folds=4"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: icrcage sweep: 'learn.folds=4'"), err
+    assert cli.main(["sweep", "plan", "overrides=experiment=quick"]) == 2
+    assert "no sweep given" in capsys.readouterr().err

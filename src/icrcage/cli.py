@@ -73,7 +73,8 @@ STAGES: dict[str, StageCommand] = {
     ),
     "sweep": StageCommand(
         "icrcage.sweep_cli", (),
-        "icrcage sweep plan|summary --sweep 'KEY=a,b ...' [--overrides '...'] [--name NAME]",
+        "icrcage sweep plan|summary sweep='KEY=a,b ...' [overrides='...'] [sweep_name=NAME] "
+        "[out=DIR]",
         "a config sweep's points (plan) and comparison (summary)",
     ),
     "survey": StageCommand(
