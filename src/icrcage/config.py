@@ -206,6 +206,22 @@ def _write_cached(path: Path | None, data: dict) -> None:
             os.unlink(tmp)
 
 
+def yaml_field(path: str, convert: Any = None) -> Any:
+    """A dataclass field whose default is the key ``path`` (``"cage.physics.trials"``) of the
+    tree composed with no override, read when an instance leaves it out: a settings dataclass
+    keeps no second copy of a YAML default. ``convert`` (e.g. ``tuple``) is applied to the value."""
+    from dataclasses import field
+
+    def read():
+        name, *keys = path.split(".")
+        value = section_defaults(name)
+        for key in keys:
+            value = value[key]
+        return convert(value) if convert is not None else value
+
+    return field(default_factory=read)
+
+
 def merge_defaults(defaults: Mapping[str, Any], section: Mapping[str, Any] | None) -> dict:
     """``section`` over ``defaults``: nested mappings merged key by key, anything else replaced.
 

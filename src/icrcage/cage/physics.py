@@ -26,10 +26,12 @@ bodies' poses in chipmunk's memory (:func:`body_layout`): the same trials as thr
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
+
+from icrcage.config import yaml_field
 
 from .model import Formation, hull_gap
 
@@ -130,33 +132,22 @@ def body_layout():
     return _LAYOUT["layout"]
 
 
-def _from_yaml(key: str):
-    """A field whose default is ``cage.physics.<key>`` of config/cage/default.yaml."""
-    def read():
-        from .settings import merged
-
-        value = merged({})["physics"][key]
-        return tuple(value) if isinstance(value, list) else value
-
-    return field(default_factory=read)
-
-
 @dataclass(frozen=True)
 class PhysicsSettings:
     """Parameters of the simulation (config ``cage.physics``); a field left out takes its value
     from config/cage/default.yaml, the only place the defaults are written."""
 
-    trials: int = _from_yaml("trials")
-    max_steps: int = _from_yaml("max_steps")
-    dt: float = _from_yaml("dt")
-    kick_every: int = _from_yaml("kick_every")
-    kick_speed: float = _from_yaml("kick_speed")
-    damping: float = _from_yaml("damping")
-    bias: tuple[float, float] = _from_yaml("bias")
-    friction: float = _from_yaml("friction")
-    elasticity: float = _from_yaml("elasticity")
-    point_radius: float = _from_yaml("point_radius")
-    decomposition_tolerance: float = _from_yaml("decomposition_tolerance")
+    trials: int = yaml_field("cage.physics.trials")
+    max_steps: int = yaml_field("cage.physics.max_steps")
+    dt: float = yaml_field("cage.physics.dt")
+    kick_every: int = yaml_field("cage.physics.kick_every")
+    kick_speed: float = yaml_field("cage.physics.kick_speed")
+    damping: float = yaml_field("cage.physics.damping")
+    bias: tuple[float, float] = yaml_field("cage.physics.bias", tuple)
+    friction: float = yaml_field("cage.physics.friction")
+    elasticity: float = yaml_field("cage.physics.elasticity")
+    point_radius: float = yaml_field("cage.physics.point_radius")
+    decomposition_tolerance: float = yaml_field("cage.physics.decomposition_tolerance")
 
 
 @dataclass

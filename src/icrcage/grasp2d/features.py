@@ -55,10 +55,11 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from icrcage.config import yaml_field
 from icrcage.errors import UserError
 from icrcage.geometry.force_closure import force_closure_mask
 
@@ -74,16 +75,6 @@ NORMAL_SUM_TOLERANCE = 1e-9
 ORIGIN_TOLERANCE = 1e-9
 #: Relative margin of the f_c neighbourhood radius.
 RADIUS_MARGIN = 1e-9
-
-
-def _from_yaml(key: str):
-    """A field whose default is ``features.<key>`` of config/features/default.yaml."""
-    def read():
-        from .settings import merged
-
-        return merged({})[key]
-
-    return field(default_factory=read)
 
 
 @dataclass(frozen=True)
@@ -110,13 +101,13 @@ class FeatureSettings:
       in S^0 for f_id and f_is.
     """
 
-    theta_deg: float = _from_yaml("theta_deg")
-    directions: int = _from_yaml("directions")
-    curvature_radius: float = _from_yaml("curvature_radius")
-    icr_radius: int = _from_yaml("icr_radius")
-    bbox: str = _from_yaml("bbox")
-    threads: int = _from_yaml("threads")
-    max_opening: float | None = _from_yaml("max_opening")
+    theta_deg: float = yaml_field("features.theta_deg")
+    directions: int = yaml_field("features.directions")
+    curvature_radius: float = yaml_field("features.curvature_radius")
+    icr_radius: int = yaml_field("features.icr_radius")
+    bbox: str = yaml_field("features.bbox")
+    threads: int = yaml_field("features.threads")
+    max_opening: float | None = yaml_field("features.max_opening")
 
     @classmethod
     def from_section(cls, section: dict) -> FeatureSettings:

@@ -28,25 +28,16 @@ from __future__ import annotations
 import io
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from sklearn.base import BaseEstimator, RegressorMixin
 
+from icrcage.config import yaml_field
 from icrcage.errors import UserError
 
 from . import networks
-
-
-def _from_yaml(key: str):
-    """A field whose default is ``learn.train.<key>`` of config/learn/default.yaml."""
-    def read():
-        from icrcage.config import section_defaults
-
-        return section_defaults("learn")["train"][key]
-
-    return field(default_factory=read)
 
 
 @dataclass
@@ -55,16 +46,16 @@ class TrainSettings:
     config/learn/default.yaml (:func:`icrcage.config.section_defaults`), the only place the
     defaults are written; :class:`.settings.TrainSection` holds their types and ranges."""
 
-    generations: int = _from_yaml("generations")
-    population: int = _from_yaml("population")
-    elite: int = _from_yaml("elite")
-    tournament: int = _from_yaml("tournament")
-    mutation_rate: float | None = _from_yaml("mutation_rate")  # None: 1 / n_params
-    mutation_std: float = _from_yaml("mutation_std")
-    fitness_rows: int = _from_yaml("fitness_rows")
-    iterations: int = _from_yaml("iterations")
-    history_size: int = _from_yaml("history_size")
-    dtype: str = _from_yaml("dtype")
+    generations: int = yaml_field("learn.train.generations")
+    population: int = yaml_field("learn.train.population")
+    elite: int = yaml_field("learn.train.elite")
+    tournament: int = yaml_field("learn.train.tournament")
+    mutation_rate: float | None = yaml_field("learn.train.mutation_rate")  # None: 1 / n_params
+    mutation_std: float = yaml_field("learn.train.mutation_std")
+    fitness_rows: int = yaml_field("learn.train.fitness_rows")
+    iterations: int = yaml_field("learn.train.iterations")
+    history_size: int = yaml_field("learn.train.history_size")
+    dtype: str = yaml_field("learn.train.dtype")
 
     def check(self, prefix: str = "learn.train") -> None:
         """UserError (one line naming the key) for an impossible value (the section's schema)."""
