@@ -86,13 +86,13 @@ def test_concave_rule(ds):
 
 
 def published_ds() -> dict:
-    """D_S as the thesis publishes it (§4.5.1), from the transcription shipped with the learning
-    stage (icrcage/learn/data/dataset_counts.csv), parsed here independently of THESIS_DS."""
+    """D_S as the thesis publishes it (§4.5.1), from the transcription shipped with the report
+    package (icrcage/report/data/dataset_counts.csv), parsed here independently of THESIS_DS."""
     import csv
     import re
     from importlib import resources
 
-    text = resources.files("icrcage.learn").joinpath("data", "dataset_counts.csv").read_text()
+    text = resources.files("icrcage.report").joinpath("data", "dataset_counts.csv").read_text()
     [row] = [r for r in csv.DictReader(line for line in text.splitlines()
                                        if not line.startswith("#")) if r["dataset"] == "D_s"]
     m = re.fullmatch(r"([\d,]+) non-zero-score grasps on (\w+) objects \(([^)]*)\) \+ ([\d,]+) "

@@ -9,7 +9,6 @@ CSV (full precision) and Markdown (:func:`markdown`, through :mod:`icrcage.markd
 from __future__ import annotations
 
 import logging
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -24,11 +23,11 @@ log = logging.getLogger("icrcage.learn")
 
 
 def published(name: str):
-    """A published table carried as package data (``icrcage/learn/data/<name>.csv``)."""
-    import pandas as pd
+    """A published table (``"table6"``, ``"table7"``, ``"table11"``, ``"dataset_counts"``) as
+    :func:`icrcage.report.published.published_table` reads it from the package data."""
+    from icrcage.report.published import published_table
 
-    with resources.files("icrcage.learn").joinpath("data", f"{name}.csv").open("rb") as fh:
-        return pd.read_csv(fh, comment="#")
+    return published_table(name)
 
 
 def _fmt(v) -> str:
@@ -81,7 +80,7 @@ def table6(section: dict) -> tuple:
     import pandas as pd
 
     s = merged(section)
-    pub = published("table6_network_structures").set_index("network")
+    pub = published("table6").set_index("network")
     rows, results = [], {}
     for name in s["structures"]:
         r = read_cv(cv_dir(s, ds.SYNTHETIC, name))
@@ -104,7 +103,7 @@ def table7(section: dict, features: dict) -> tuple:
     import pandas as pd
 
     s = merged(section)
-    pub = published("table7_datasets")
+    pub = published("table7")
     counts = published("dataset_counts")
     rows, results = [], {}
     for d in ds.dataset_list(features, s):
@@ -123,7 +122,7 @@ def table11(section: dict, features: dict, cage_enabled: bool, full: dict) -> ob
     import pandas as pd
 
     s = merged(section)
-    pub = published("table11_feature_contribution")
+    pub = published("table11")
     rows = []
     for d in ds.dataset_list(features, s):
         base = full[d.name]["summary"]["rmse_mean"]

@@ -30,8 +30,19 @@ PUBLISHED_COLUMNS = [
     "speedup_gpu",
 ]
 
-#: The published tables shipped with the package: table key -> data file name.
-PUBLISHED_FILES = {"table1": "table1_published.csv", "table2": "table2_published.csv"}
+#: The published tables shipped with the package: table key -> data file name (under ``data/``).
+PUBLISHED_FILES = {
+    "table1": "table1_published.csv",
+    "table2": "table2_published.csv",
+    "table6": "table6_network_structures.csv",
+    "table7": "table7_datasets.csv",
+    "table11": "table11_feature_contribution.csv",
+    "dataset_counts": "dataset_counts.csv",
+}
+
+#: The published tables of chapter 3 (:data:`PUBLISHED_COLUMNS`), which :func:`load_published`
+#: concatenates.
+ICR_TABLES = ("table1", "table2")
 
 
 def merge_cfg(base: dict[str, Any], override: dict[str, Any] | None) -> dict[str, Any]:
@@ -54,21 +65,33 @@ def report_cfg(section: dict[str, Any] | None = None) -> dict[str, Any]:
     return merge_cfg(section_defaults("report"), section)
 
 
+def published_table(key: str) -> pd.DataFrame:
+    """One published table of :data:`PUBLISHED_FILES` as the file holds it (``#`` lines are
+    comments), e.g. ``published_table("table6")``: columns ``network``, ``activation``,
+    ``hidden_layers`` (str), ``loss``, ``correlation`` (float64), one row per structure.
+
+    Raises KeyError for a key that is not there.
+    """
+    if key not in PUBLISHED_FILES:
+        raise KeyError(f"no published table {key!r} (have {', '.join(PUBLISHED_FILES)})")
+    ref = resources.files("icrcage.report").joinpath("data", PUBLISHED_FILES[key])
+    with ref.open("rb") as fh:
+        return pd.read_csv(fh, comment="#")
+
+
 def load_published(table: str | None = None) -> pd.DataFrame:
-    """The thesis's published rows as a DataFrame.
+    """The thesis's published rows of Tables 1 and 2 as a DataFrame.
 
     ``table`` is ``"table1"``, ``"table2"`` or None (both, concatenated). Columns are
     :data:`PUBLISHED_COLUMNS` plus ``table`` (which published table the row comes from); the counts
     (``triangles``, ``theta_deg``, ``best_h``, sizes) are int64, times and ratios float64.
     """
-    keys = list(PUBLISHED_FILES) if table is None else [table]
+    keys = list(ICR_TABLES) if table is None else [table]
     frames = []
     for key in keys:
-        if key not in PUBLISHED_FILES:
-            raise KeyError(f"no published table {key!r} (have {', '.join(PUBLISHED_FILES)})")
-        ref = resources.files("icrcage.report").joinpath("data", PUBLISHED_FILES[key])
-        with ref.open("r", encoding="utf-8") as fh:
-            df = pd.read_csv(fh, comment="#")
+        if key not in ICR_TABLES:
+            raise KeyError(f"no published ICR table {key!r} (have {', '.join(ICR_TABLES)})")
+        df = published_table(key)
         if list(df.columns) != PUBLISHED_COLUMNS:
             raise ValueError(f"{PUBLISHED_FILES[key]}: unexpected columns {list(df.columns)}")
         df["table"] = key
