@@ -790,43 +790,114 @@ def mask_shape(n: int) -> tuple[int, int]:
 
 
 @njit(inline="always", cache=True)
-def _grow_ring(i, adj_ptr, adj_idx, prev, prev_ptr, prev_len, cur, cur_ptr, cur_len, nxt,
-               nxt_ptr, nxt_len, nxt_cap, seen):
-    """The ring at adjacency distance h + 1 of element ``i`` from its rings at h and h - 1.
+def _grow_rings(blk, live, adj_ptr, adj_idx, prev_v, prev_b, prev_ptr, prev_len, cur_v, cur_b,
+                cur_ptr, cur_len, nxt_v, nxt_b, nxt_ptr, nxt_len, nxt_cap, mark, acc, touched,
+                planes, counts):
+    """The rings at adjacency distance h + 1 of the 64 elements of block ``blk`` at once, from
+    their rings at h and h - 1 (a breadth-first search from 64 sources in one word per element).
 
-    Rings are lists of elements in compressed rows: ring ``r`` of element ``i`` is
-    ``r[r_ptr[i] : r_ptr[i] + r_len[i]]``. The next ring is every neighbour of the current one
-    that lies in neither (BFS layers: B_{h+1}(i) = B_h(i) plus that ring, so the ball sizes
-    grow by its length). It is written at ``nxt_ptr[i]`` (room for ``nxt_cap``-many entries,
-    the sum of the current ring's degrees, computed one level before); ``nxt_cap[i]`` then
-    receives the room the ring after it needs. ``seen`` (n,) int64 is per-thread scratch whose
-    entries never equal ``i + 1`` on entry except those this call sets.
+    The rings of a block are one list of (element, bits) entries in compressed rows: entry ``p``
+    of ``r_v[r_ptr[blk] : r_ptr[blk] + r_len[blk]]`` says that element ``r_v[p]`` lies in the
+    ring of the block's element ``(blk << 6) + c`` for every bit ``c`` of ``r_b[p]`` (uint64);
+    an element appears once per list. The next ring of element ``a`` is every neighbour of its
+    current ring that lies in neither (BFS layers: B_{h+1}(a) = B_h(a) plus that ring), grown
+    only for the bits of ``live`` (uint64): the others get none. The consecutive elements of a
+    block lie close together (Morton order), so their rings overlap and one pass over the
+    union's entries grows all 64: this costs about the length of one ring, not of 64.
+
+    The new list is written at ``nxt_ptr[blk]`` (room for ``nxt_cap``-many entries, the sum of
+    the degrees of the current list's elements, computed one level before); ``nxt_cap[blk]``
+    then receives the room the list after it needs. ``counts`` (64,) int64 receives the length
+    of each element's new ring (its bit ``c``). ``mark`` and ``acc`` (n,) uint64,
+    ``touched`` (n,) int64 and ``planes`` (64,) uint64 are per-thread scratch; ``mark`` and
+    ``acc`` are zero on entry and on return.
 
     Returns
     -------
-    grown : int
-      The length of the new ring.
+    entries : int
+      The length of the new list.
     """
-    stamp = i + 1
-    for p in range(prev_ptr[i], prev_ptr[i] + prev_len[i]):
-        seen[prev[p]] = stamp
-    for p in range(cur_ptr[i], cur_ptr[i] + cur_len[i]):
-        seen[cur[p]] = stamp
-    out = nxt_ptr[i]
-    m = 0
-    room = 0
-    for p in range(cur_ptr[i], cur_ptr[i] + cur_len[i]):
-        x = cur[p]
+    c0 = cur_ptr[blk]
+    c1 = c0 + cur_len[blk]
+    p0 = prev_ptr[blk]
+    p1 = p0 + prev_len[blk]
+    for p in range(p0, p1):
+        mark[prev_v[p]] |= prev_b[p]
+    for p in range(c0, c1):
+        mark[cur_v[p]] |= cur_b[p]
+    nt = 0
+    for p in range(c0, c1):
+        bits = cur_b[p] & live
+        if bits == ZERO:
+            continue
+        x = cur_v[p]
         for q in range(adj_ptr[x], adj_ptr[x + 1]):
             y = adj_idx[q]
-            if seen[y] != stamp:
-                seen[y] = stamp
-                nxt[out + m] = y
-                m += 1
-                room += adj_ptr[y + 1] - adj_ptr[y]
-    nxt_len[i] = m
-    nxt_cap[i] = room
+            if acc[y] == ZERO:
+                touched[nt] = y
+                nt += 1
+            acc[y] |= bits
+    # the ring lengths in a bit-sliced counter: bit c of planes[j] is bit j of element c's count
+    for j in range(planes.shape[0]):
+        planes[j] = ZERO
+    top = 0
+    out = nxt_ptr[blk]
+    m = 0
+    room = 0
+    for t in range(nt):
+        y = touched[t]
+        bits = acc[y] & ~mark[y]
+        acc[y] = ZERO
+        if bits != ZERO:
+            nxt_v[out + m] = y
+            nxt_b[out + m] = bits
+            m += 1
+            room += adj_ptr[y + 1] - adj_ptr[y]
+            j = 0
+            while bits != ZERO:
+                carry = planes[j] & bits
+                planes[j] ^= bits
+                bits = carry
+                j += 1
+            if j > top:
+                top = j
+    for c in range(64):
+        counts[c] = 0
+    for j in range(top):
+        plane = planes[j]
+        while plane != ZERO:
+            counts[_ctz(plane)] += 1 << j
+            plane &= plane - U1
+    for p in range(p0, p1):
+        mark[prev_v[p]] = ZERO
+    for p in range(c0, c1):
+        mark[cur_v[p]] = ZERO
+    nxt_len[blk] = m
+    nxt_cap[blk] = room
     return m
+
+
+def first_rings(adj_ptr):
+    """The rings of level 0 for :func:`level_rows`: each element's ball is the element itself
+    (its ring at h = 0), its ring at h - 1 empty, and the next list needs room for the degrees
+    of the block's elements.
+
+    Returns
+    -------
+    prev, cur : tuples (v (int64), b (uint64), ptr (w,) int64, len (w,) int64)
+      The lists of each block of 64 elements (see :func:`_grow_rings`).
+    room : (w,) int64
+    """
+    n = adj_ptr.shape[0] - 1
+    w = (n + 63) >> 6
+    ids = np.arange(n, dtype=np.int64)
+    blocks = np.arange(w, dtype=np.int64)
+    prev = (np.zeros(1, np.int64), np.zeros(1, np.uint64), np.zeros(w, np.int64),
+            np.zeros(w, np.int64))
+    cur = (ids, np.left_shift(U1, (ids & 63).astype(np.uint64)), blocks << 6,
+           np.minimum(64, n - (blocks << 6)))
+    room = np.bincount(ids >> 6, weights=np.diff(adj_ptr), minlength=w).astype(np.int64)
+    return prev, cur, room
 
 
 @njit(cache=True)
@@ -911,32 +982,42 @@ def best_partner(pairs, mask, size, order, a, n_b):
 
 @njit(parallel=True, cache=True)
 def level_rows(src, src_mask, erode, pairs, mask, size, order, top_size, top_bit, element_key,
-               row_count, row_key, row_best, adj_ptr, adj_idx, prev, prev_ptr, prev_len, cur,
-               cur_ptr, cur_len, nxt, nxt_ptr, nxt_len, nxt_cap, size_next, nthreads):
-    """One pass over the rows for a level: with ``erode``, P_h's rows first (``pairs`` = E
-    ``src``, :func:`_erode_row`: ``src`` = (E P_{h-1})^T, so that P_h = E (E P_{h-1})^T);
-    then, on each row in the same loop, the level's ICRs (:func:`_scan_row` of P_h) and the
-    ball sizes of level h + 1 (:func:`_grow_ring`): one parallel region per level besides the
-    transpose. Without ``erode`` ``pairs`` holds P_h already (S^0 at h = 0).
+               row_count, row_key, row_best, adj_ptr, adj_idx, prev_v, prev_b, prev_ptr,
+               prev_len, cur_v, cur_b, cur_ptr, cur_len, nxt_v, nxt_b, nxt_ptr, nxt_len, nxt_cap,
+               size_next, nthreads):
+    """One pass over the rows for a level, a block of 64 rows at a time: with ``erode``, P_h's
+    rows first (``pairs`` = E ``src``, :func:`_erode_row`: ``src`` = (E P_{h-1})^T, so that
+    P_h = E (E P_{h-1})^T); then, on each row in the same loop, the level's ICRs
+    (:func:`_scan_row` of P_h); then the block's ball sizes of level h + 1
+    (:func:`_grow_rings`): one parallel region per level besides the transpose. Without
+    ``erode`` ``pairs`` holds P_h already (S^0 at h = 0).
 
     Per row ``a`` (engine order): ``row_count`` its partners, ``row_best`` their largest ball
     size, ``row_key`` its best 3Q (-1 when it has no partner); ``element_key`` (caller's order,
     ``order``) keeps each element's best 3Q over the levels. Only the rows with a partner grow
     their balls (a row without one has none at any later level: P_{h+1} is within P_h); the
-    others get ``size_next`` -1, an empty next ring and no room after it.
+    others get ``size_next`` -1 and an empty next ring. The ring lists (``prev_*``, ``cur_*``,
+    ``nxt_*``, ``nxt_cap``) are those of :func:`_grow_rings`, one per block (w entries).
     """
     n = pairs.shape[0]
     mw = mask.shape[1]
-    chunks = (n + ROW_CHUNK - 1) // ROW_CHUNK
+    blocks = (n + 63) >> 6
     counter = np.zeros(1, np.int64)
     for t in prange(nthreads):
         cand = np.empty(mw, np.uint64)
-        seen = np.zeros(n, np.int64)
+        mark = np.zeros(n, np.uint64)
+        acc = np.zeros(n, np.uint64)
+        touched = np.empty(n, np.int64)
+        counts = np.empty(64, np.int64)
+        planes = np.empty(64, np.uint64)
         while True:
-            chunk = _next_chunk(counter)
-            if chunk >= chunks:
+            blk = _next_chunk(counter)
+            if blk >= blocks:
                 break
-            for i in range(chunk * ROW_CHUNK, min(n, (chunk + 1) * ROW_CHUNK)):
+            r0 = blk << 6
+            r1 = min(n, r0 + 64)
+            live = ZERO
+            for i in range(r0, r1):
                 if erode:
                     _erode_row(src, src_mask, adj_ptr, adj_idx, pairs, mask, i, cand)
                 count, best_n = _scan_row(pairs, mask, size, top_size, top_bit, i)
@@ -947,21 +1028,28 @@ def level_rows(src, src_mask, erode, pairs, mask, size, order, top_size, top_bit
                     key = quality_key(size[i], best_n)
                     if key > element_key[order[i]]:
                         element_key[order[i]] = key
-                    size_next[i] = size[i] + _grow_ring(
-                        i, adj_ptr, adj_idx, prev, prev_ptr, prev_len, cur, cur_ptr, cur_len,
-                        nxt, nxt_ptr, nxt_len, nxt_cap, seen)
+                    live |= U1 << np.uint64(i & 63)
+                row_key[i] = key
+            if live == ZERO:
+                nxt_len[blk] = 0
+                nxt_cap[blk] = 0
+            else:
+                _grow_rings(blk, live, adj_ptr, adj_idx, prev_v, prev_b, prev_ptr, prev_len,
+                            cur_v, cur_b, cur_ptr, cur_len, nxt_v, nxt_b, nxt_ptr, nxt_len,
+                            nxt_cap, mark, acc, touched, planes, counts)
+            for i in range(r0, r1):
+                if (live >> np.uint64(i & 63)) & U1:
+                    size_next[i] = size[i] + counts[i & 63]
                 else:
                     size_next[i] = -1
-                    nxt_len[i] = 0
-                    nxt_cap[i] = 0
-                row_key[i] = key
 
 
 def set_threads(threads: int) -> int:
     """Set numba's thread count; returns the number in use.
 
     The parallel kernels schedule their work themselves: each thread takes the next free chunk
-    of rows (``ROW_CHUNK`` rows, a block-row of 64 in the transpose, ``S0_CHUNK`` row groups in
+    of rows (a block of 64 rows in the level pass and the transpose, ``ROW_CHUNK`` rows in
+    :func:`row_masks`, ``S0_CHUNK`` row groups in
     S^0) from an atomic counter until none is left. The work per row varies along the Morton
     order and falls along the upper triangle of S^0, and on a shared machine a thread may lose
     its core for a while: fixed shares (prange's halves, or rows t, t + T, ... as before) left

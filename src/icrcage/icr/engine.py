@@ -504,29 +504,28 @@ def _run_cpu(el: Elements, theta_deg, cos2, threads, limit, found=None, max2=mat
     t_s0 = time.perf_counter() - t0
 
     element_key = np.full(n, -1, np.int64)
-    # The balls B_h(i) by their BFS rings (k._grow_ring): at h = 0 each element's ball is the
-    # element itself, its ring at h - 1 empty, and the next one needs room for its degree.
-    ids = np.arange(n, dtype=np.int64)
-    prev = (np.zeros(1, np.int64), np.zeros(n, np.int64), np.zeros(n, np.int64))
-    cur = (ids, ids.copy(), np.ones(n, np.int64))
-    room = np.diff(adj_ptr)
-    spare = np.zeros(0, np.int64)
+    # The balls B_h(i) by their BFS rings, 64 elements (a block) at a time (k._grow_rings): at
+    # h = 0 each element's ball is the element itself, its ring at h - 1 empty.
+    prev, cur, room = k.first_rings(adj_ptr)
+    w = room.size
+    spare = (np.zeros(0, np.int64), np.zeros(0, np.uint64))
     size_h, size_next = np.ones(n, np.int64), np.zeros(n, np.int64)
     row_count, row_key, row_best = (np.zeros(n, np.int64) for _ in range(3))
-    nxt_len, nxt_room = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    nxt_len, nxt_room = np.zeros(w, np.int64), np.zeros(w, np.int64)
     inv = np.empty_like(order)
     inv[order] = np.arange(n)
     levels, saturated, h = [], False, 0
     while h < limit:
         top_size, top_bit = k.word_best(size_h)
         nxt_ptr = np.cumsum(room) - room
-        total = int(nxt_ptr[-1] + room[-1]) if n else 0
-        nxt = spare if spare.size >= max(total, 1) else np.empty(max(total, 1), np.int64)
+        total = max(int(room.sum()), 1)
+        nxt = spare if spare[0].size >= total else (np.empty(total, np.int64),
+                                                    np.empty(total, np.uint64))
         # one pass: P_h = E (E P_{h-1})^T from scratch (h > 0), its ICRs (scan), the next ball
         # sizes (rings)
         k.level_rows(scratch, s_mask, h > 0, pairs, mask, size_h, order, top_size, top_bit,
                      element_key, row_count, row_key, row_best, adj_ptr, adj_idx, *prev, *cur,
-                     nxt, nxt_ptr, nxt_len, nxt_room, size_next, threads)
+                     *nxt, nxt_ptr, nxt_len, nxt_room, size_next, threads)
         count = int(row_count.sum()) // 2
         if count == 0:
             if h > 0:
@@ -558,8 +557,8 @@ def _run_cpu(el: Elements, theta_deg, cos2, threads, limit, found=None, max2=mat
         # P_{h+1} = E (E P_h)^T, E = erosion of the rows by the closed 1-ring: (E P_h)^T into
         # scratch now, the outer E in the next level's pass
         k.transpose_bits(pairs, mask, scratch, s_mask, threads, adjacency=(adj_ptr, adj_idx))
-        spare = prev[0]
-        prev, cur = cur, (nxt, nxt_ptr, nxt_len.copy())
+        spare = prev[:2]
+        prev, cur = cur, (*nxt, nxt_ptr, nxt_len.copy())
         room = nxt_room.copy()
         size_h, size_next = size_next, size_h
         h += 1
