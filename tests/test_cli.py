@@ -84,6 +84,7 @@ def test_every_stage_help_starts_with_its_one_usage_line(capsys):
         assert capsys.readouterr().out.splitlines()[0] == f"usage: {command.usage}"
     own = {"mesh": "USAGE", "icr": "USAGE", "cage": "USAGE", "physics": "USAGE",
            "features": "USAGE", "tables": "TABLES_USAGE", "figures": "FIGURES_USAGE",
+           "report": "REPORT_USAGE",
            "sweep": "USAGE"}
     for name, constant in own.items():
         module = importlib.import_module(cli.STAGES[name].module)

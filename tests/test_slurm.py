@@ -48,7 +48,8 @@ REMOTE_JOBS = {"mesh": 3, "icr": 18, "figures": 3, "features": 1, "cage": 5, "ph
 #: ... and their MLflow stage runs, by stage (every learn_* job is a "learn" run)
 REMOTE_RUNS = {"mesh": 3, "icr": 18, "figures": 3, "features": 1, "cage": 5, "physics": 7,
                "learn": 8}
-LOCAL_RULES = {"tables", "learn_tables", "physics_correlations", "survey_plan", "survey_tables"}
+LOCAL_RULES = {"tables", "learn_tables", "physics_correlations", "survey_plan", "survey_tables",
+               "paper"}
 SLURM_COMMANDS = ("sbatch", "squeue", "sinfo", "scancel", "scontrol", "sacct", "srun", "salloc",
                   "sacctmgr", "sshare", "sstat", "sprio", "sview", "strigger", "sattach", "sbcast",
                   "sreport", "sdiag", "scrontab", "sh5util")

@@ -129,8 +129,9 @@ def test_stage_hashes_follow_what_each_stage_reads():
 
     # the feature table and its readers; the physics simulations read the polygons, contacts
     # and friction angle only (their correlations, a stage of their own, read the table)
-    chapter4 = {"features", "physics_correlations", "learn", "survey"}
-    assert changed("learn.train.iterations", 20) == {"learn", "survey"}
+    # (the paper's index reads every stage: it changes with any of them)
+    chapter4 = {"features", "physics_correlations", "learn", "survey", "paper"}
+    assert changed("learn.train.iterations", 20) == {"learn", "survey", "paper"}
     assert changed("features.directions", 8) == chapter4
     assert changed("features.bbox", "axis") == chapter4
     assert changed("features.theta_deg", 30.0) == {"physics", *chapter4}
@@ -138,15 +139,16 @@ def test_stage_hashes_follow_what_each_stage_reads():
     assert changed("features.silhouettes.size", 30.0) == {"cage", "physics", *chapter4}  # the horse
     assert changed("cage.planning.planner", "PRM") == {"cage", *chapter4}
     assert changed("physics.trials", 2) == {"physics", *chapter4}
-    assert changed("physics.correlations.bins", 5) == {"physics_correlations"}
-    assert changed("mesh.target_faces", 1000) == {"mesh", "icr", "report"}
-    assert changed("icr.timing.repeats", 2) == {"icr", "report"}
-    assert changed("icr.figure_theta", 10) == {"report"}
+    assert changed("physics.correlations.bins", 5) == {"physics_correlations", "paper"}
+    assert changed("mesh.target_faces", 1000) == {"mesh", "icr", "report", "paper"}
+    assert changed("icr.timing.repeats", 2) == {"icr", "report", "paper"}
+    assert changed("icr.figure_theta", 10) == {"report", "paper"}
     assert changed("cage.objects", ["circle"]) == set()  # only which jobs run
     assert changed("features.out_dir", "elsewhere") == set()  # the folders are not hashed
     assert changed("features.cage_dir", "elsewhere") == set()  # the workflow's wiring (cage's hash)
     assert changed("icr.out_dir", "elsewhere") == set()  # nor the CLIs' own defaults
     assert changed("report.tables_dir", "elsewhere") == changed("report.figures_dir", "x") == set()
+    assert changed("report.paper_dir", "elsewhere") == set()
     assert p.hashes == base
     # the folders the stage CLIs write to move with the hash; the plain defaults are the layout
     assert f"++learn.tables_dir={p.folders['learn']}/tables" in p.dir_overrides()
@@ -170,7 +172,8 @@ def test_learning_sweep_runs_upstream_once():
              if r.startswith(f"{p.module}_")} for p in (first, second)]
     # the first point's rules make the shared files, the second point runs its networks only
     assert {"mesh", "icr", "tables", "cage", "features", "learn_cv"} <= set(mine[0]), mine
-    assert mine[1] and all(r.startswith(("learn_", "survey_")) for r in mine[1]), mine
+    assert mine[1] and all(r.startswith(("learn_", "survey_")) or r == "paper"
+                           for r in mine[1]), mine
     assert mine[1] == {r: n for r, n in mine[0].items() if r in mine[1]}
     assert counts["sweep_summary"] == 1
     outputs = re.findall(r"^\s+output: (.*)$", out, re.M)

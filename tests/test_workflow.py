@@ -32,6 +32,8 @@ WORKFLOW_FILES = ("Snakefile", "config", "workflow", "profiles")
 _CAGE_ON = bool(config.compose([], config_dir=REPO / "config")["cage"].get("enabled", False))
 #: ... and the survey's plan and rater tables, which read the D_S network's predictions
 SURVEY_JOBS = {"survey_plan": 1, "survey_tables": 1}
+#: the paper's index (icrcage report): one job, after every other; it runs again whenever any does
+PAPER = {"paper": 1}
 #: ... and with the physics stage (issue 13) its dataset D_P: the best structure's CV, its
 #: ablations and its final network once more; one physics job per object of the feature table
 _PHYSICS_ON = bool(config.compose([], config_dir=REPO / "config")["physics"]["enabled"])
@@ -112,18 +114,19 @@ def test_paper_dag():
     assert cage > 13
     physics = {"physics": cage, "physics_correlations": 1} if _PHYSICS_ON else {}
     assert counts == {"mesh": 13, "icr": 13 * 3 * 3, "tables": 1, "figures": 13, "features": 1,
-                      "cage": cage, **physics, **LEARN_PAPER, "all": 1}
+                      "cage": cage, **physics, **LEARN_PAPER, **PAPER, "all": 1}
 
 
 def test_quick_dag_and_sweeps():
     physics = {"physics": 7, "physics_correlations": 1} if _PHYSICS_ON else {}
     assert dry_run("experiment=quick") == {"mesh": 3, "icr": 18, "tables": 1, "figures": 3,
                                            "features": 1, "cage": 5, **physics, **LEARN_QUICK,
-                                           "all": 1}
+                                           **PAPER, "all": 1}
     # without the physics stage: no physics job, no dataset D_P
     assert dry_run("experiment=quick physics.enabled=false") == {
         "mesh": 3, "icr": 18, "tables": 1, "figures": 3, "features": 1, "cage": 5,
-        **{**LEARN_QUICK, "learn_cv": 2, "learn_ablation": 1, "learn_predict": 1}, "all": 1}
+        **{**LEARN_QUICK, "learn_cv": 2, "learn_ablation": 1, "learn_predict": 1}, **PAPER,
+        "all": 1}
     # a sweep over thetas: one folder per value
     assert dry_run("experiment=quick icr.thetas=[10,15,20,25]")["icr"] == 3 * 4 * 3
     # another main variant adds one per object and theta
@@ -480,7 +483,8 @@ def test_quick_mlflow_runs(quick_run):
     assert stages == {"mesh": 3, "icr": 18, "tables": 1, "figures": 3, "features": 1,
                       "cage": 5, "learn": sum(LEARN_QUICK.values()) - sum(SURVEY_JOBS.values()),
                       "survey": sum(SURVEY_JOBS.values()),
-                      **({"physics": 7 + 1} if _PHYSICS_ON else {})}, stages  # + correlations
+                      **({"physics": 7 + 1} if _PHYSICS_ON else {}),  # + correlations
+                      **PAPER}, stages
     # learning: one run per CV fold (3) of each cv/ablation job, nested under that job's run
     learn_cv = {r.info.run_id for r in children if r.data.tags.get("icrcage.learn.step")
                 in ("cv", "ablation")}
@@ -503,7 +507,8 @@ def test_quick_report_lists_the_tables_and_figures(quick_run):
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-4000:]
     page = (work / "results" / "report.html").read_text(errors="replace")
     for name in ("table1.csv", "table2.csv", "features.parquet", "table6.csv", "table7.csv",
-                 "fig8_banana.png", "fig2_cage_square.png", "fig18_training_loss.png"):
+                 "fig8_banana.png", "fig2_cage_square.png", "fig18_training_loss.png",
+                 "paper.csv"):
         assert name in page, name
 
 
@@ -513,45 +518,48 @@ def test_quick_rerun_triggers(quick_run):
     work, _ = quick_run
     assert dry_run("experiment=quick", cwd=work) == {}
     # figures only: their theta (the ICR results at theta 10 exist already)
-    assert dry_run("experiment=quick icr.figure_theta=10", cwd=work) == {"figures": 3, "all": 1}
+    assert dry_run("experiment=quick icr.figure_theta=10", cwd=work) == {
+        "figures": 3, **PAPER, "all": 1}
     # figures only: a drawing setting
-    assert dry_run("experiment=quick report.figures.dpi=50", cwd=work) == {"figures": 3, "all": 1}
+    assert dry_run("experiment=quick report.figures.dpi=50", cwd=work) == {
+        "figures": 3, **PAPER, "all": 1}
     # tables only: a table title
     assert dry_run("experiment=quick report.tables.table1.title=T1", cwd=work) == {
-        "tables": 1, "all": 1}
+        "tables": 1, **PAPER, "all": 1}
     # timing repeats: the timed ICR runs and what reads them; meshes untouched
     # (the reference variant keeps its own count: icr.timing.repeats_by_variant)
     counts = dry_run("experiment=quick icr.timing.repeats=2", cwd=work)
-    assert counts == {"icr": 12, "tables": 1, "figures": 3, "all": 1}
+    assert counts == {"icr": 12, "tables": 1, "figures": 3, **PAPER, "all": 1}
     # one more theta: only the new ICR folders, then the tables
     assert dry_run("experiment=quick icr.thetas=[10,20,15]", cwd=work) == {
-        "icr": 9, "tables": 1, "all": 1}
+        "icr": 9, "tables": 1, **PAPER, "all": 1}
     # the 2D feature stage, and the physics labels (mu = tan theta)
     reads_table = {"physics_correlations": 1} if _PHYSICS_ON else {}
     physics = {"physics": 7, **reads_table} if _PHYSICS_ON else {}
     assert dry_run("experiment=quick features.theta_deg=15", cwd=work) == {
-        "features": 1, **physics, **LEARN_QUICK, "all": 1}
+        "features": 1, **physics, **LEARN_QUICK, **PAPER, "all": 1}
     # partial cages: a cage setting reruns every cage job and what reads f_pc
     assert dry_run("experiment=quick cage.physics.trials=4", cwd=work) == {
-        "cage": 5, "features": 1, **reads_table, **LEARN_QUICK, "all": 1}
+        "cage": 5, "features": 1, **reads_table, **LEARN_QUICK, **PAPER, "all": 1}
     if _PHYSICS_ON:
         # physics labels: a model setting reruns every physics job and what reads D_P; the
         # correlations' bins only that step
         assert dry_run("experiment=quick physics.trials=2", cwd=work) == {
-            "features": 1, **physics, **LEARN_QUICK, "all": 1}
+            "features": 1, **physics, **LEARN_QUICK, **PAPER, "all": 1}
         assert dry_run("experiment=quick physics.correlations.bins=5", cwd=work) == {
-            **reads_table, "all": 1}
+            **reads_table, **PAPER, "all": 1}
     # learning: training settings rerun every network; a drawing setting only the best grasps
-    assert dry_run("experiment=quick learn.train.iterations=30", cwd=work) == {**LEARN_QUICK, "all": 1}
+    assert dry_run("experiment=quick learn.train.iterations=30", cwd=work) == {
+        **LEARN_QUICK, **PAPER, "all": 1}
     assert dry_run("experiment=quick learn.best_grasps.k=10", cwd=work) == {
-        "learn_figures": 1, "all": 1}
+        "learn_figures": 1, **PAPER, "all": 1}
     # a fixed object's own config section: that mesh and what reads it (its params changed)
     assert dry_run("experiment=quick mesh.objects.sphere_s.grid=5", cwd=work) == {
-        "mesh": 1, "icr": 6, "tables": 1, "figures": 1, "all": 1}
+        "mesh": 1, "icr": 6, "tables": 1, "figures": 1, **PAPER, "all": 1}
     # ... and again when a polygon it reads changes (its content: Snakemake compares checksums
     # of newer inputs; last, as it leaves the copy out of date)
     square = work / "config" / "objects2d" / "square.yaml"
     square.write_text(square.read_text() + "# edited\n")
     assert dry_run("experiment=quick", cwd=work) == {
         "cage": 1, **({"physics": 1} if _PHYSICS_ON else {}), "features": 1, **reads_table,
-        **LEARN_QUICK, "all": 1}
+        **LEARN_QUICK, **PAPER, "all": 1}

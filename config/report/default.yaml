@@ -46,3 +46,5 @@ figures:
 # where `icrcage tables` / `icrcage figures` write (the Snakefile's rules name their own paths)
 tables_dir: results/tables
 figures_dir: results/figures
+# where `icrcage report` writes the paper's index paper.{csv,md} (every thesis table and figure)
+paper_dir: results/report

@@ -50,6 +50,12 @@ STAGES: dict[str, StageCommand] = {
         "icrcage figures [object=NAME[,NAME...]] [-q] [KEY=VALUE ...]",
         "figures 8 and 9 of each object: report.figures_dir/fig{8,9}_<object>.png",
     ),
+    "report": StageCommand(
+        "icrcage.report.cli", ("report",),
+        "icrcage report [results=DIR] [-q] [KEY=VALUE ...]",
+        "the paper's index: every thesis table and figure, its status and published values: "
+        "report.paper_dir/paper.{csv,md}",
+    ),
     "cage": StageCommand(
         "icrcage.cage.cli", (),
         "icrcage cage [object=NAME] [-q] [KEY=VALUE ...]",

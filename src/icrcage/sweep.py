@@ -88,6 +88,9 @@ STAGES: dict[str, Stage] = {
                    ("@learn.out_dir", "@learn.tables_dir", "@learn.figures_dir", "logs/learn")),
     "survey": Stage(("survey", "features.theta_deg"), ("learn",),
                     ("@survey.out_dir", "@survey.tables_dir", "@survey.figures_dir", "logs/survey")),
+    # the paper's index reads every stage's files: each point has its own
+    "paper": Stage((), ("report", "cage", "physics", "features", "physics_correlations", "learn",
+                        "survey"), ("@report.paper_dir", "logs/paper")),
 }
 
 _NAME = re.compile(r"^[A-Za-z0-9_.+\-]+$")

@@ -112,8 +112,8 @@ def icr_summaries():
     )
 
 
-def final_outputs():
-    """The targets of the default rule: the regenerated tables and figures (chapters 3 and 4)."""
+def stage_outputs():
+    """The regenerated tables and figures of every stage (chapters 3 and 4)."""
     return [
         *expand("results/tables/table{n}.{ext}", n=[1, 2], ext=["csv", "md"]),
         *expand("results/figures/fig{n}_{object}.png", n=[8, 9], object=FIGURE_OBJECTS),
@@ -125,6 +125,15 @@ def final_outputs():
         *learn_targets(),
         *survey_targets(),
     ]
+
+
+# the paper's index (icrcage report), which reads them all
+PAPER_FILES = [f"{REPORT['paper_dir']}/paper.{ext}" for ext in ("csv", "md")]
+
+
+def final_outputs():
+    """The targets of the default rule: every stage's tables and figures and the paper's index."""
+    return [*stage_outputs(), *PAPER_FILES]
 
 
 def icr_root(input):
@@ -214,7 +223,7 @@ def icr_opening_option():
 def tables_overrides():
     """What the tables read: report.* but figures (analogues of the ICR objects only), and the
     ICR selection (objects resolved, thetas); not the folders (the rule names its own paths)."""
-    skip = ("figures", "analogues", "tables_dir", "figures_dir")
+    skip = ("figures", "analogues", "tables_dir", "figures_dir", "paper_dir")
     tables = {k: v for k, v in REPORT.items() if k not in skip}
     analogues = {o: REPORT["analogues"][o] for o in ICR_OBJECTS if o in REPORT.get("analogues", {})}
     icr = {"objects": ICR_OBJECTS, "thetas": ICR["thetas"]}
@@ -230,6 +239,25 @@ def figures_overrides():
     return icfg.to_overrides("report.figures", figures) + [
         f"++icr.figure_theta={ICR['figure_theta']}"
     ]
+
+
+def paper_overrides(wildcards, input):
+    """What the paper's index reads: the folder of every stage's files (Tables 1-2 and Figures
+    8-9 where the rule's inputs are, the rest as the config names them) and which stages run."""
+    from icrcage.report.paper import PAPER, config_value
+
+    tree = {**CFG, "features": FEATURES, "survey": SURVEY}
+    values = {item.folder: config_value(tree, item.folder) for item in PAPER}
+    values["report.tables_dir"] = folder_of(input.tables[0])
+    if input.figures:
+        values["report.figures_dir"] = folder_of(input.figures[0])
+    values.update({k: config_value(tree, k) for item in PAPER for k in item.requires})
+    values["survey.raters"] = SURVEY["raters"]
+    out = []
+    for key, value in values.items():
+        prefix, name = key.rsplit(".", 1)
+        out += icfg.to_overrides(prefix, {name: value})
+    return out
 
 
 def features_overrides():

@@ -1,6 +1,8 @@
-# The tables only read small JSON files: on a cluster they run on the submit host, not as jobs.
+# The tables only read small JSON files, the paper's index small tables and file names: on a
+# cluster they run on the submit host, not as jobs.
 localrules:
     tables,
+    paper,
 
 
 rule tables:
@@ -62,3 +64,26 @@ rule figures:
     shell:
         "icrcage figures --object {wildcards.object:q} --mesh {input.mesh:q} --icr {params.icr:q}"
         " --out {params.out:q} {params.config:q} > {log:q} 2>&1"
+
+
+# The paper's index: every thesis table and figure of this run, its status, and the published
+# values beside it (icrcage.report.paper); it reads what every stage made, computes nothing.
+rule paper:
+    input:
+        tables=expand("results/tables/table{n}.csv", n=[1, 2]),
+        figures=expand("results/figures/fig{n}_{object}.png", n=[8, 9], object=FIGURE_OBJECTS),
+        stages=stage_outputs(),
+    output:
+        csv=report(PAPER_FILES[0], caption="../report/paper.rst", category="Paper"),
+        md=PAPER_FILES[1],
+    log:
+        "results/logs/paper/paper.log",
+    params:
+        out=lambda wildcards, output: icfg.to_overrides(
+            "report", {"paper_dir": folder_of(output.csv)}
+        ),
+        config=paper_overrides,
+    conda:
+        "../envs/icrcage.yaml"
+    shell:
+        "icrcage report {params.out:q} {params.config:q} > {log:q} 2>&1"

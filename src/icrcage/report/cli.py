@@ -1,7 +1,8 @@
-"""Command line of the report stage: ``icrcage tables`` and ``icrcage figures``.
+"""Command line of the report stage: ``icrcage tables``, ``icrcage figures`` and ``icrcage report``.
 
     icrcage tables [-q] [KEY=VALUE ...]
     icrcage figures [object=NAME[,NAME...]] [-q] [KEY=VALUE ...]
+    icrcage report [results=DIR] [-q] [KEY=VALUE ...]
 
 ``tables``: Tables 1 and 2 (CSV + Markdown) from the ICR summaries under ``icr.out_dir``
 (<object>/theta<θ>/<variant>/summary.json) into ``report.tables_dir``; the summaries' triangle
@@ -9,7 +10,10 @@ counts are checked against ``mesh.out_dir``/<object>.ply when that folder exists
 ``figures``: Figures 8 and 9 (PNG) of each object (default ``report.figures.objects``, null: every
 ICR object) from ``mesh.out_dir``/<object>.ply and its main variant's ICR output at
 ``icr.figure_theta`` (``icr.out_dir``/<object>/theta<θ>/<icr.backend>-t<icr.threads>/), into
-``report.figures_dir``. Every ``KEY=VALUE`` is a Hydra override of the whole tree
+``report.figures_dir``. ``report``: the paper's index (:mod:`icrcage.report.paper`), every thesis
+table and figure with its status and the published-vs-regenerated headline, read from the folders
+the tree names (or, with ``results=DIR``, those under ``results/`` taken under DIR) into
+``report.paper_dir``/paper.{csv,md}; it only reads files. Every ``KEY=VALUE`` is a Hydra override of the whole tree
 (``report.figures.dpi=150``, ``report.tables.table2.title=Spheres``, ``experiment=quick``).
 
 The folders may also be named by the flags of earlier releases (what the Snakefile's rules
@@ -36,6 +40,7 @@ log = logging.getLogger("icrcage.report")
 
 TABLES_USAGE = "usage: icrcage tables [-q] [KEY=VALUE ...]"
 FIGURES_USAGE = "usage: icrcage figures [object=NAME[,NAME...]] [-q] [KEY=VALUE ...]"
+REPORT_USAGE = "usage: icrcage report [results=DIR] [-q] [KEY=VALUE ...]"
 #: what --help says above the flags: this docstring without its synopsis
 HELP = __doc__.split("\n\n", 2)[2].strip()
 
@@ -84,14 +89,15 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _parse(parser: argparse.ArgumentParser, argv: list[str], usage: str,
-           keys: Sequence[str] = ()) -> tuple[argparse.Namespace, dict, dict]:
-    """The alias flags, the stage's own ``KEY=a,b`` arguments and the composed tree."""
+           keys: Sequence[str] = (), paths: Sequence[str] = ()) -> tuple[argparse.Namespace, dict, dict]:
+    """The alias flags, the stage's own ``KEY=a,b`` (``keys``) and ``KEY=DIR`` (``paths``)
+    arguments and the composed tree."""
     from icrcage.cli import parse_stage_args
 
     parser.add_argument("-q", "--quiet", action="store_true", help="warnings only")
     parser.add_argument("overrides", nargs="*", metavar="KEY=VALUE", help="config overrides")
     args = parser.parse_intermixed_args(argv)
-    own, overrides, _ = parse_stage_args(args.overrides, usage, keys=keys)
+    own, overrides, _ = parse_stage_args(args.overrides, usage, keys=keys, paths=paths)
     log.setLevel(logging.WARNING if args.quiet else logging.INFO)
     return args, own, load_tree(overrides)
 
@@ -120,7 +126,9 @@ def _tables(argv: list[str]) -> None:
             log.info("%s: no such folder, the summaries' triangle counts are not checked", meshes)
             meshes = None
 
-    with stage_run("tables", params={"summaries": str(summaries), **cfg}) as run:
+    # the paper's index is `icrcage report`'s: its folder is no parameter of the tables
+    params = {k: v for k, v in cfg.items() if k != "paper_dir"}
+    with stage_run("tables", params={"summaries": str(summaries), **params}) as run:
         tables = make_tables(summaries, out, cfg, meshes_dir=meshes)
         for name, frame in tables.items():
             run.log_metrics({f"{name}_rows": len(frame)})
@@ -176,6 +184,33 @@ def _figures(argv: list[str]) -> None:
                 run.log_artifact(path)
 
 
+def _report(argv: list[str]) -> None:
+    from icrcage import config as icfg
+    from icrcage.report.paper import write_paper
+    from icrcage.tracking import stage_run
+
+    p = _Parser(prog="icrcage report", usage=argparse.SUPPRESS, description=HELP,
+                formatter_class=argparse.RawDescriptionHelpFormatter)
+    _, own, tree = _parse(p, argv, REPORT_USAGE, paths=("results",))
+    cfg = report_cfg(icfg.section(tree, "report"))
+    root = Path(own["results"]) if "results" in own else None
+    out = folder(cfg, "paper_dir", "report.paper_dir", "results/report")
+    if root is not None and not out.is_absolute() and out.parts[:1] == ("results",):
+        out = Path(root, *out.parts[1:])
+    params = {"results": str(root) if root is not None else "", "paper_dir": str(out)}
+    with stage_run("paper", params=params, run_name="paper") as run:
+        frame, paths = write_paper(tree, out, root)
+        counts = frame["status"].value_counts()
+        for status, n in counts.items():
+            log.info("report: %d %s", n, status)
+        run.log_metrics({"items": len(frame),
+                         "regenerated": int(frame["status"].str.startswith("regenerated").sum()),
+                         "cells_compared": int(frame["cells_compared"].sum())})
+        for path in paths:
+            run.log_artifact(path)
+        log.info("report: wrote %s and %s (%d items)", paths[0], paths[1], len(frame))
+
+
 def tables_main(argv: Sequence[str] | None = None) -> int:
     """``icrcage tables`` with the arguments after the subcommand; returns the exit status."""
     return _run(_tables, sys.argv[1:] if argv is None else argv)
@@ -186,12 +221,18 @@ def figures_main(argv: Sequence[str] | None = None) -> int:
     return _run(_figures, sys.argv[1:] if argv is None else argv)
 
 
+def report_main(argv: Sequence[str] | None = None) -> int:
+    """``icrcage report`` with the arguments after the subcommand; returns the exit status."""
+    return _run(_report, sys.argv[1:] if argv is None else argv)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Dispatch ``tables ...`` or ``figures ...``; returns the exit status (0, or 2 on bad input)."""
+    """Dispatch ``tables ...``, ``figures ...`` or ``report ...``; returns the exit status (0, or 2
+    on bad input)."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    commands = {"tables": tables_main, "figures": figures_main}
+    commands = {"tables": tables_main, "figures": figures_main, "report": report_main}
     if not argv or argv[0] not in commands:
-        print("usage: icrcage {tables,figures} ...", file=sys.stderr)
+        print("usage: icrcage {tables,figures,report} ...", file=sys.stderr)
         return 2
     return commands[argv[0]](argv[1:])
 

@@ -2,7 +2,7 @@
 
 :class:`ReportSettings` gives the types and ranges of Tables 1-2 and Figures 8-9's settings: which
 variant folder plays which role, the tables' titles and objects, the published analogue of each
-object, the figures' size and look. The values stay in the YAML. Cheap to import (pydantic, stdlib).
+object, the figures' size and look; and the folder of the paper's index (``icrcage report``). The values stay in the YAML. Cheap to import (pydantic, stdlib).
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ class ReportFigures(Section):
 
 
 class ReportSettings(Section):
-    """``report``: Tables 1 and 2, Figures 8 and 9."""
+    """``report``: Tables 1 and 2, Figures 8 and 9, and where the paper's index goes."""
 
     variants: ReportVariants
     tables: dict[str, ReportTable]
@@ -65,3 +65,4 @@ class ReportSettings(Section):
     figures: ReportFigures
     tables_dir: Annotated[str, Field(min_length=1)]
     figures_dir: Annotated[str, Field(min_length=1)]
+    paper_dir: Annotated[str, Field(min_length=1)]
