@@ -319,8 +319,8 @@ def compare(regenerated, spec: Comparison) -> dict[str, Any]:
         words.append(text)
     return {"rows": int(len(merged)), "cells": sum(p["n"] for p in pairs),
             "spearman": pairs[0]["spearman"],
-            "pairs": pairs, "headline": f"{len(merged)} rows beside published ones; "
-                                        + "; ".join(words)}
+            "pairs": pairs, "headline": f"{len(merged)} row{'' if len(merged) == 1 else 's'} "
+                                        "beside published ones; " + "; ".join(words)}
 
 
 def _enabled(tree: Mapping[str, Any], item: PaperItem) -> list[str]:
