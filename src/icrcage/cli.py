@@ -88,6 +88,11 @@ STAGES: dict[str, StageCommand] = {
         "icrcage survey plan|serve|invite NAME|export|tables [--OPTION VALUE ...] [KEY=VALUE ...]",
         "the grasp survey of chapter 4.3",
     ),
+    "track": StageCommand(
+        "icrcage.run_records", (),
+        "icrcage track RECORD|DIR ... [--index FILE] [-q]",
+        "log the jobs' MLflow run records (mlflow_run.json, e.g. of `icr --defer-track`) once",
+    ),
 }
 
 LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"

@@ -164,7 +164,8 @@ def client(uri: str):
 
 
 @contextlib.contextmanager
-def _sqlite_lock(uri: str) -> Iterator[None]:
+def _sqlite_lock(uri: str, suffix: str = ".lock") -> Iterator[None]:
+    """An exclusive lock on ``<db><suffix>`` beside a SQLite store (nothing for other stores)."""
     path = _sqlite_path(uri)
     if path is None:
         yield
@@ -172,7 +173,7 @@ def _sqlite_lock(uri: str) -> Iterator[None]:
     import fcntl
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    with open(f"{path}.lock", "w") as fh:
+    with open(f"{path}{suffix}", "w") as fh:
         fcntl.flock(fh, fcntl.LOCK_EX)
         try:
             yield
@@ -413,6 +414,29 @@ def _flatten_numbers(metrics: Mapping[str, Any], prefix: str = "") -> dict[str, 
     return out
 
 
+def job_tags(stage: str,
+             tags: Mapping[str, Any] | None = None) -> tuple[str | None, dict[str, str]]:
+    """The parent run of this process's stage run and the run's tags: ``icrcage.stage``, the
+    process tags, a sweep's tags, ``tags``, ``mlflow.parentRunId``, the Slurm job id.
+
+    The parent is ``$ICRCAGE_PARENT_RUN_ID`` (None when unset or empty), or in a config sweep the
+    run of the one point the job serves (:func:`icrcage.sweep_runs.job_parent`, from the stage
+    folders on the command line). Standard library only: a job that only writes its run's
+    record (:mod:`icrcage.run_records`) calls it without importing MLflow.
+    """
+    parent = os.environ.get(ENV_PARENT) or None
+    sweep_tags: dict[str, str] = {}
+    if os.environ.get(ENV_SWEEP_RUNS):  # a sweep's job: under the run of the point it serves
+        parent, sweep_tags = job_parent(parent)
+    all_tags = {"icrcage.stage": stage, **process_tags(), **sweep_tags,
+                **{k: str(v) for k, v in (tags or {}).items()}}
+    if parent:
+        all_tags["mlflow.parentRunId"] = parent
+    if os.environ.get(ENV_SLURM_JOB):  # a cluster job: which one (the cluster's log, sacct, ...)
+        all_tags[TAG_SLURM_JOB] = os.environ[ENV_SLURM_JOB]
+    return parent, all_tags
+
+
 @contextlib.contextmanager
 def stage_run(
     stage: str,
@@ -431,20 +455,11 @@ def stage_run(
         yield StageRun()
         return
     c = client(cfg["uri"])
-    parent = os.environ.get(ENV_PARENT) or None
-    sweep_tags: dict[str, str] = {}
-    if os.environ.get(ENV_SWEEP_RUNS):  # a sweep's job: under the run of the point it serves
-        parent, sweep_tags = job_parent(parent)
+    parent, all_tags = job_tags(stage, tags)
     if parent:
         experiment_id = _retry(c.get_run, parent).info.experiment_id
     else:
         experiment_id = ensure_experiment(c, cfg["experiment"], cfg["artifacts"])
-    all_tags = {"icrcage.stage": stage, **process_tags(), **sweep_tags,
-                **{k: str(v) for k, v in (tags or {}).items()}}
-    if parent:
-        all_tags["mlflow.parentRunId"] = parent
-    if os.environ.get(ENV_SLURM_JOB):  # a cluster job: which one (the cluster's log, sacct, ...)
-        all_tags[TAG_SLURM_JOB] = os.environ[ENV_SLURM_JOB]
     with _open_run(c, experiment_id, run_name or stage, all_tags, params) as handle:
         _log.debug("tracking: %s run %s (parent %s)", stage, handle.run_id, parent)
         yield handle

@@ -2,7 +2,8 @@
 
     icrcage icr [-q] [KEY=VALUE ...]
     icrcage icr MESH --theta DEG [--backend reference|cpu|cuda|auto] [--threads N] [--out DIR]
-                [--max-opening D] [--repeats R] [--triplets] [--no-track] [icr.KEY=VALUE ...]
+                [--max-opening D] [--repeats R] [--triplets] [--no-track | --defer-track]
+                [icr.KEY=VALUE ...]
 
 Without MESH, the whole stage of the config tree (:func:`run_stage`): every object of
 ``icr.objects`` (null: the mesh section's) at every ``icr.thetas`` and variant, read from
@@ -13,7 +14,9 @@ With MESH, the ICR engine on that one mesh exactly as given (no remeshing, face 
 ``summary.json``, ``element_q.npz``, ``regions.npz`` and ``best_icr.ply`` in DIR. After the flags,
 ``icr.backend=B``, ``icr.threads=N`` and ``icr.max_opening=D`` set what their flag sets (a flag
 given wins); any other key is refused. A bad input prints one line ``error: <reason>`` and the
-exit status is 2.
+exit status is 2. The run is logged to MLflow (``--no-track``: not); ``--defer-track`` writes it
+as a record, ``mlflow_run.json`` in DIR, for ``icrcage track`` to log later (the workflow's jobs
+do: the job then never imports MLflow; :mod:`icrcage.run_records`).
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ import statistics
 from pathlib import Path
 
 from ..errors import UserError
+from ..run_records import RECORD_FILE
 
 log = logging.getLogger("icrcage.icr")
 
@@ -58,6 +62,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--triplets", action="store_true",
                    help="also write triplets.npz: every ICR (h, i, j), i < j (can be huge)")
     p.add_argument("--no-track", action="store_true", help="do not log the run to MLflow")
+    p.add_argument("--defer-track", action="store_true",
+                   help=f"write the MLflow run as a record ({RECORD_FILE} in the output folder) "
+                        "instead of logging it; `icrcage track` logs it later (the workflow does)")
     return p
 
 
@@ -67,11 +74,18 @@ def _comparable(summary: dict) -> dict:
 
 def run(mesh: str, theta: float, backend: str = "cpu", threads: int | None = None,
         out: str | None = None, repeats: int = 1, track: bool = True,
-        triplets: bool = False, max_opening: float | None = None) -> dict:
+        triplets: bool = False, max_opening: float | None = None,
+        defer_track: bool = False) -> dict:
     """Run ICR on one mesh file ``repeats`` times and write its outputs; returns the summary.
 
     ``max_opening``: the hand's opening (mesh units; None: no limit), see :func:`.engine.run_icr`.
+    ``track``: log the run to MLflow; ``defer_track``: write it as a record (``mlflow_run.json``,
+    marked not to be logged when ``track`` is False) with the outputs instead, for
+    ``icrcage track`` (:mod:`icrcage.run_records`); MLflow is then never imported.
     """
+    import time
+
+    start_s = time.time()
     from ..mesh.io import load_mesh
     from ..outputs import check_folder
     from .elements import from_mesh
@@ -128,11 +142,21 @@ def run(mesh: str, theta: float, backend: str = "cpu", threads: int | None = Non
     if triplets:
         extra["triplets"] = int(first.triplets["h"].size)
         extra["triplets_note"] = "timing of run 1 includes listing the triplets"
-    summary = write_icr_outputs(first, elements, vertices, faces, out, extra=extra)
+    more = None
+    if defer_track:  # the record joins the outputs' set: both there, or neither
+        from ..run_records import record_text
+
+        def more(summary):
+            return {RECORD_FILE: record_text(run_record(summary, start_s, track))}
+
+    summary = write_icr_outputs(first, elements, vertices, faces, out, extra=extra,
+                                more_files=more)
     log.info("%s: best ICR %s in %.3f s (median of %d) -> %s", mesh, summary["best"] and
              {k: summary["best"][k] for k in ("h", "n1", "n2")}, timing["total"], repeats, out)
-    if track:
-        _track(summary, out)
+    if track and not defer_track:
+        from ..run_records import log_now
+
+        log_now(run_record(summary, start_s), out)
     return summary
 
 
@@ -175,8 +199,16 @@ def _check_memory_from_header(mesh: str, backend: str) -> None:
     check_host_memory(faces, backend, str(mesh))
 
 
-def _track(summary: dict, out) -> None:
-    from ..tracking import stage_run
+#: the files of an ICR run's MLflow artifacts
+ARTIFACTS = ("summary.json", "element_q.npz", "best_icr.ply")
+
+
+def run_record(summary: dict, start_s: float | None = None, track: bool = True) -> dict:
+    """The MLflow run of one ICR job as a record (:func:`icrcage.run_records.make_record`):
+    run name ``icr``, params the run's settings, metrics its timings, memory and best ICR,
+    artifacts :data:`ARTIFACTS`. Logged at once (:func:`icrcage.run_records.log_now`) or later
+    (``icrcage track``), it is the same run."""
+    from ..run_records import make_record
 
     params = {k: summary[k] for k in ("mesh", "n_triangles", "theta_deg", "backend", "threads",
                                       "repeats", "max_opening")}
@@ -186,10 +218,7 @@ def _track(summary: dict, out) -> None:
     if summary["best"]:
         metrics.update(best_h=summary["best"]["h"], best_q=summary["best"]["q"],
                        best_n1=summary["best"]["n1"], best_n2=summary["best"]["n2"])
-    with stage_run("icr", params) as run:
-        run.log_metrics(metrics)
-        for name in ("summary.json", "element_q.npz", "best_icr.ply"):
-            run.log_artifact(Path(out) / name)
+    return make_record("icr", params, metrics, artifacts=ARTIFACTS, start_s=start_s, track=track)
 
 
 def run_stage(overrides: list[str], meshes: str | None = None,
@@ -285,7 +314,7 @@ def main(argv: list[str] | None = None) -> int:
             settings[name] = value
     run(args.mesh, args.theta, backend=settings["backend"] or "cpu", threads=settings["threads"],
         out=args.out, repeats=args.repeats, track=not args.no_track, triplets=args.triplets,
-        max_opening=settings["max_opening"])
+        max_opening=settings["max_opening"], defer_track=args.defer_track)
     return 0
 
 

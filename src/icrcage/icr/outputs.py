@@ -31,7 +31,8 @@ def face_colours(masks: dict, n: int) -> np.ndarray:
 
 
 def write_icr_outputs(result: ICRResult, elements: Elements, vertices: np.ndarray,
-                      faces: np.ndarray, out_dir: str | Path, extra: dict | None = None) -> dict:
+                      faces: np.ndarray, out_dir: str | Path, extra: dict | None = None,
+                      more_files=None) -> dict:
     """Write ``summary.json``, ``element_q.npz`` and ``best_icr.ply`` (+ ``regions.npz``) to out_dir.
 
     Parameters
@@ -41,6 +42,9 @@ def write_icr_outputs(result: ICRResult, elements: Elements, vertices: np.ndarra
       The mesh the elements were built from, in the same face order.
     extra : dict, optional
       More keys for the summary (for example the timings of repeated runs).
+    more_files : callable, optional
+      ``more_files(summary) -> {name: str or bytes}``: more files of the same set (the job's
+      MLflow run record, :mod:`icrcage.run_records`), written into out_dir before the summary.
 
     Returns
     -------
@@ -77,6 +81,8 @@ def write_icr_outputs(result: ICRResult, elements: Elements, vertices: np.ndarra
             atomic_write(out / "triplets.npz", buffer.getvalue())
         atomic_write(out / "best_icr.ply", ply_bytes(vertices, faces, comment,
                                                      face_colors=face_colours(masks, elements.n)))
+        for name, data in (more_files(summary) if more_files else {}).items():
+            atomic_write(out / name, data)
         atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     return summary
 
