@@ -12,17 +12,18 @@ ICR object) from ``mesh.out_dir``/<object>.ply and its main variant's ICR output
 ``icr.figure_theta`` (``icr.out_dir``/<object>/theta<θ>/<icr.backend>-t<icr.threads>/), into
 ``report.figures_dir``. ``report``: the paper's index (:mod:`icrcage.report.paper`), every thesis
 table and figure with its status and the published-vs-regenerated headline, read from the folders
-the tree names (or, with ``results=DIR``, those under ``results/`` taken under DIR) into
-``report.paper_dir``/paper.{csv,md}; it only reads files. Every ``KEY=VALUE`` is a Hydra override of the whole tree
-(``report.figures.dpi=150``, ``report.tables.table2.title=Spheres``, ``experiment=quick``).
+the tree names (with ``results=DIR``: those under ``results/`` taken under DIR) into
+``report.paper_dir``/paper.{csv,md} (under DIR too); it only reads files. Every ``KEY=VALUE`` is a
+Hydra override of the whole tree (``report.figures.dpi=150``,
+``report.tables.table2.title=Spheres``, ``experiment=quick``).
 
 The folders may also be named by the flags of earlier releases (what the Snakefile's rules
 pass): ``tables --summaries DIR --out DIR [--meshes DIR]`` (the meshes are then checked only when
 ``--meshes`` is given) and ``figures --object NAME [--mesh PLY] [--icr DIR] [--out DIR]``; a flag
-wins over its key. ``main(["tables", ...])`` / ``main(["figures", ...])``: the top-level
-``icrcage`` command hands its arguments here, subcommand first; ``tables_main`` and
-``figures_main`` take the arguments after the subcommand. A bad input prints one line
-``error: <message>`` and the exit status is 2.
+wins over its key. ``main(["tables", ...])`` / ``main(["figures", ...])`` / ``main(["report",
+...])``: the top-level ``icrcage`` command hands its arguments here, subcommand first;
+``tables_main``, ``figures_main`` and ``report_main`` take the arguments after the subcommand. A
+bad input prints one line ``error: <message>`` and the exit status is 2.
 """
 
 from __future__ import annotations
