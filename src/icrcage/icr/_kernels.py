@@ -395,6 +395,60 @@ def _pair_verdict(a, b, normals, centres, radii, cos_dir, sin_dir, cos_acc, sin_
 
 
 @njit(inline="always", cache=True)
+def _lane_verdicts(a, start, stop, lanes, normals, centres, radii, cos_pair, cos_dir, sin_dir,
+                   cos_acc, sin_acc, codes):
+    """The per-pair tests of :func:`s0_upper_pruned` for element ``a`` against the elements
+    ``start <= b < stop`` (at most 8, one group) at once, in 3 dimensions: the normal test, then
+    :func:`_pair_verdict`, in the same arithmetic, without a branch per pair so that the
+    compiler can run the pairs in vector lanes (``lanes``: (7, n) float64, the centres'
+    coordinates, the normals' and the radii as rows). ``codes[b - start]`` (int64) receives -1
+    where the pair cannot pass, 1 where it must, 0 where only :func:`fc_elements` can tell."""
+    ax = centres[a, 0]
+    ay = centres[a, 1]
+    az = centres[a, 2]
+    nx = normals[a, 0]
+    ny = normals[a, 1]
+    nz = normals[a, 2]
+    ra = radii[a]
+    sin_acc2 = sin_acc * sin_acc
+    for b in range(start, stop):
+        bx = lanes[3, b]
+        by = lanes[4, b]
+        bz = lanes[5, b]
+        dn = 0.0
+        dn -= nx * bx
+        dn -= ny * by
+        dn -= nz * bz
+        dx = lanes[0, b] - ax
+        dy = lanes[1, b] - ay
+        dz = lanes[2, b] - az
+        dist2 = 0.0
+        dist2 += dx * dx
+        dist2 += dy * dy
+        dist2 += dz * dz
+        dot_a = 0.0
+        dot_a += dx * nx
+        dot_a += dy * ny
+        dot_a += dz * nz
+        dot_b = 0.0
+        dot_b += dx * bx
+        dot_b += dy * by
+        dot_b += dz * bz
+        reach = ra + lanes[6, b]
+        reach2 = reach * reach
+        clear = dist2 > reach2 * CLEAR
+        far = np.sqrt(max(dist2 - reach2, 0.0))  # |D| cos delta, as in _pair_verdict
+        lim = cos_dir * far - sin_dir * reach
+        abs_a = abs(dot_a)
+        abs_b = abs(dot_b)
+        reject = (dn < cos_pair) | (clear & ((abs_a < lim) | (abs_b < lim)))
+        acc = cos_acc * far + sin_acc * reach
+        accept = (clear & (dot_a * dot_b < 0.0) & (reach2 < sin_acc2 * dist2) & (abs_a > acc)
+                  & (abs_b > acc))
+        codes[b - start] = np.int64(accept) - np.int64(reject) * np.int64(1 + accept)
+
+
+@njit(inline="always", cache=True)
 def _tile_may_pass(rg, blk, grp_centre, grp_radius, grp_axis, grp_cos_dir, grp_sin_dir,
                    grp_pair_angle, grp_cos_pair2, grp_sin_pair2, blk_centre, blk_radius, blk_axis,
                    blk_cos_dir, blk_sin_dir, blk_half, blk_cos_half, blk_sin_half, d):
@@ -468,7 +522,7 @@ def _within(a, centres, g, g_centre, g_radius, max_open, d):
 
 
 @njit(parallel=True, cache=True)
-def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
+def s0_upper_pruned(points, normals, degenerate, centres, radii, lanes, cos2,
                     blk_centre, blk_radius, blk_axis, blk_cos_pair, blk_cos_dir, blk_sin_dir,
                     grp_centre, grp_radius, grp_axis, grp_cos_pair, grp_cos_dir, grp_sin_dir,
                     grp_cos_acc, grp_sin_acc, grp_pair_angle, grp_cos_pair2, grp_sin_pair2,
@@ -500,6 +554,9 @@ def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
     ----------
     centres, radii : (n, d), (n,) float64
       Bounding sphere of each element's extreme points.
+    lanes : (7, n) float64
+      In 3 dimensions, the centres' coordinates, the normals' and the radii as rows (the pairs
+      of a group are tested in vector lanes, :func:`_lane_verdicts`); (7, 0) otherwise.
     blk_centre, blk_radius : (w, d), (w,) float64
       Bounding sphere of each block (covering its elements' spheres); ``grp_*`` the same for the
       groups of 8, (ceil(n / 8), ...).
@@ -537,8 +594,10 @@ def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
     n = points.shape[0]
     d = points.shape[2]
     w = (n + 63) >> 6
+    in_lanes = lanes.shape[1] == n and d == 3
     counter = np.zeros(1, np.int64)
     for t in prange(nthreads):
+        codes = np.empty(8, np.int64)
         # row groups rg < end from the thread's current chunk, then the next free chunk
         rg = g1
         end = g1
@@ -588,6 +647,18 @@ def s0_upper_pruned(points, normals, degenerate, centres, radii, cos2,
                                 or _within(a, centres, g, grp_centre, grp_radius, max_open, d)):
                             for b in range(start, stop):
                                 if not degenerate[b]:
+                                    word |= U1 << np.uint64(b & 63)
+                            continue
+                        if in_lanes:
+                            _lane_verdicts(a, start, stop, lanes, normals, centres, radii,
+                                           cos_pair, cos_dir, sin_dir, cos_acc, sin_acc, codes)
+                            for b in range(start, stop):
+                                code = codes[b - start]
+                                if code < 0 or degenerate[b]:
+                                    continue
+                                if opening and centre_distance2(centres, a, b) > max2:
+                                    continue
+                                if code > 0 or fc_elements(points, normals, a, b, cos2):
                                     word |= U1 << np.uint64(b & 63)
                             continue
                         for b in range(start, stop):

@@ -472,12 +472,16 @@ def stable_pairs_cpu(points, normals, degenerate, theta_deg, cos2, threads, max2
     # Word masks (k.transpose_bits): the partners of an element fall into a few short runs of
     # words, so every pass visits those words only.
     mask, s_mask = np.zeros(k.mask_shape(n), np.uint64), np.zeros(k.mask_shape(n), np.uint64)
+    # the per-pair tests in vector lanes (3 dimensions): centres, normals and radii as rows
+    lanes = (np.ascontiguousarray(np.vstack([centres.T, normals.T, radii[None, :]]))
+             if points.shape[2] == 3 else np.zeros((7, 0)))
     # in slices of row groups, a progress line between them (at most one per Progress.every_s)
     bounds, decided = s0_slices(n)
     shown = Progress(log, f"icr: S^0 of {n} elements", int(decided[-1]), "element pairs",
                      every_s=PROGRESS_EVERY_S)
     for g0, g1, done in zip(bounds[:-1], bounds[1:], decided[1:]):
-        k.s0_upper_pruned(points, normals, degenerate, centres, radii, cos2, b_centre, b_radius,
+        k.s0_upper_pruned(points, normals, degenerate, centres, radii, lanes, cos2, b_centre,
+                          b_radius,
                           b_axis, b_cos_pair, b_cos_dir, b_sin_dir, g_centre, g_radius, g_axis,
                           g_cos_pair, g_cos_dir, g_sin_dir, g_cos_acc, g_sin_acc, g_pair_angle,
                           g_cos_pair2, g_sin_pair2, b_half, b_cos_half, b_sin_half,
