@@ -106,13 +106,14 @@ def test_every_numbered_thesis_file_is_in_the_registry(tree, dag_files):
 
 
 def test_paper_rule_reads_every_stage_and_names_the_folders(tree, dry_run):
-    """The paper rule waits for every other target of `rule all` and passes the folders and
-    switches the index reads."""
+    """The paper rule waits for every other table and figure `rule all` asks for (not for the
+    logs' files) and passes the folders and switches the index reads."""
     job = re.search(r"^rule paper:\n((?:    .*\n)+)Shell command: (.*)$", dry_run, re.M)
     assert job, dry_run[-3000:]
     inputs = set(re.search(r"^    input: (.*)$", job[1], re.M)[1].split(", "))
     final = re.search(r"^rule all:\n    input: (.*)$", dry_run, re.M)[1].split(", ")
-    assert set(final) - inputs == {f"{tree['report']['paper_dir']}/paper.{e}" for e in ("csv", "md")}
+    waits = {f for f in set(final) - inputs if not f.startswith("results/logs/")}
+    assert waits == {f"{tree['report']['paper_dir']}/paper.{e}" for e in ("csv", "md")}
     command = job[2]
     assert command.startswith("icrcage report ++report.paper_dir=results/report ")
     assert "++learn.tables_dir=results/tables" in command and "survey.raters=[]" in command
