@@ -10,6 +10,16 @@ of the last run (the target: the best structure >= 0.95).
 
     python benchmarks/learn.py                      # 3 runs, 2 cores
     python benchmarks/learn.py --runs 1 --structures N_t1 N_t20d --folds 3   # a smaller check
+
+``--fold K`` times one fold instead, in this process (no Snakemake, no MLflow): fold K of
+``--folds`` of one dataset (``--dataset``, default D_P) of a feature table (``--table``, e.g.
+results/features/features.parquet of a paper run), trained as ``learn cv`` trains it (the
+config's ``learn.train``, ``learn.seed`` + K, ``learn.threads``). It prints one JSON line per
+repeat: CPU seconds of the fit (``time.process_time``, robust to a loaded machine) and of its two
+phases, wall seconds, L-BFGS closure evaluations, the final training RMSE and a SHA-256 of the
+weights and of the loss curve, so that two code versions can be checked for bit-identical fits:
+
+    python benchmarks/learn.py --fold 8 --table results/features/features.parquet --dataset D_P
 """
 
 from __future__ import annotations
@@ -41,6 +51,62 @@ def env() -> dict[str, str]:
     return e
 
 
+def time_fold(args) -> int:
+    """``--fold``: fit fold ``args.fold`` of one dataset ``args.repeat`` times; one JSON line each."""
+    import hashlib
+    import resource
+
+    import numpy as np
+    import torch
+
+    from icrcage.config import section_defaults
+    from icrcage.learn import cv, datasets as ds, networks
+    from icrcage.learn.train import GraspQualityRegressor, TrainSettings, set_torch_threads
+
+    learn = section_defaults("learn")
+    set_torch_threads(learn["threads"])
+    c0 = time.process_time()
+    table = ds.read_table(args.table)
+    d = ds.Dataset(args.dataset, (args.dataset,))  # one label source of the table
+    rows, y = ds.dataset_rows(table, d)
+    used, _ = ds.select_features(table, rows, d.name)
+    X = table[used].to_numpy(dtype=np.float64)[rows]
+    load_cpu = time.process_time() - c0
+    train = cv.make_folds(len(y), args.folds, learn["seed"]) != args.fold
+    evals = [0]
+    plain = networks.forward
+
+    def counting(struct, params, x):  # counts the closure's evaluations (a gradient is taken)
+        evals[0] += bool(params.requires_grad and params.dim() == 1)
+        return plain(struct, params, x)
+
+    networks.forward = counting
+    for r in range(args.repeat):
+        evals[0] = 0
+        f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+        c0, t0 = time.process_time(), time.perf_counter()
+        model = GraspQualityRegressor(args.structure, TrainSettings(**learn["train"]),
+                                      random_state=learn["seed"] + args.fold).fit(X[train], y[train])
+        cpu, wall = time.process_time() - c0, time.perf_counter() - t0
+        test = cv.fold_metrics(y[~train], model.predict(X[~train]), (float(y.min()), float(y.max())))
+        params = model.params_.detach().contiguous().numpy().tobytes()
+        curve = np.asarray(model.loss_curve_, dtype=np.float64).tobytes()
+        print(json.dumps({
+            "dataset": args.dataset, "structure": args.structure, "fold": args.fold,
+            "repeat": r, "rows": int(train.sum()), "features": used, "load_cpu_s": load_cpu,
+            "fit_cpu_s": cpu, "fit_wall_s": wall, "phase_wall_s": model.fit_time_s_,
+            "n_iter": model.n_iter_, "closure_evaluations": evals[0],
+            "minor_page_faults": resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0,
+            "train_rmse": model.loss_curve_[-1] if model.loss_curve_ else None,
+            "test_rmse": test["rmse"], "test_correlation": test["correlation"],
+            "weights_sha256": hashlib.sha256(params).hexdigest(),
+            "curve_sha256": hashlib.sha256(curve).hexdigest(),
+            "loadavg": os.getloadavg()[0], "torch": torch.__version__,
+        }), flush=True)
+    networks.forward = plain
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=3)
@@ -48,7 +114,14 @@ def main() -> int:
     ap.add_argument("--structures", nargs="+", default=STRUCTURES)
     ap.add_argument("--folds", type=int, default=10)
     ap.add_argument("--out", default=str(REPO / "results" / "benchmarks"))
+    ap.add_argument("--fold", type=int, default=None, help="time this one fold in-process")
+    ap.add_argument("--table", default=str(REPO / "results" / "features" / "features.parquet"))
+    ap.add_argument("--dataset", default="D_P")
+    ap.add_argument("--structure", default="N_t20d")
+    ap.add_argument("--repeat", type=int, default=1)
     args = ap.parse_args()
+    if args.fold is not None:
+        return time_fold(args)
 
     work = Path(tempfile.mkdtemp(prefix="icrcage-bench-learn-"))
     for name in ("Snakefile", "config", "workflow", "profiles"):

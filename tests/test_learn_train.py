@@ -238,6 +238,55 @@ def test_two_fits_give_identical_weights():
     assert res.stdout == a.params_.numpy().tobytes()
 
 
+class _PlainQuasiNewton(GraspQualityRegressor):
+    """The L-BFGS phase written plainly: the same closure, and the final training loss from one
+    more full-batch forward pass at the final weights (what fit read back before issue 15)."""
+
+    def _quasi_newton(self, start, x, t):
+        import math
+
+        from icrcage.learn import networks
+        from icrcage.learn.train import lbfgs_tolerances
+
+        s, st = self.settings_, self.structure_
+        w = start.clone().requires_grad_(True)
+        tol_grad, tol_change = lbfgs_tolerances(w.dtype)
+        opt = torch.optim.LBFGS([w], lr=1.0, max_iter=s.iterations,
+                                max_eval=s.iterations * 5 // 4 + 25, history_size=s.history_size,
+                                line_search_fn="strong_wolfe", tolerance_grad=tol_grad,
+                                tolerance_change=tol_change)
+        best = {}
+
+        def closure():
+            opt.zero_grad()
+            loss = torch.mean((networks.forward(st, w, x) - t) ** 2)
+            loss.backward()
+            k = opt.state[w].get("n_iter", 0)
+            if k > 0:
+                best[k] = min(float(loss.detach()), best.get(k, math.inf))
+            return loss
+
+        opt.step(closure)
+        with torch.no_grad():
+            final = float(torch.mean((networks.forward(st, w, x) - t) ** 2))
+        curve = [math.sqrt(best[k]) for k in sorted(best)]
+        curve[-1] = math.sqrt(final)
+        return w.detach(), curve
+
+
+@pytest.mark.parametrize("structure,dtype", [("N_t5d", "float32"), ("N_m3", "float64")])
+def test_the_fit_equals_the_plain_path(structure, dtype):
+    """fit reads the final training loss back from the line search's evaluation at the final
+    weights: the weights and the whole loss curve are those of the plain path bit for bit."""
+    X, y = synthetic(n=250, seed=2)
+    s = TrainSettings(**{**FAST, "dtype": dtype})
+    a = GraspQualityRegressor(structure, s, random_state=4).fit(X, y)
+    b = _PlainQuasiNewton(structure, s, random_state=4).fit(X, y)
+    assert torch.equal(a.params_, b.params_)
+    assert a.loss_curve_ == b.loss_curve_ and len(a.loss_curve_) == 40
+    assert a.generation_loss_ == b.generation_loss_
+
+
 def test_the_regressor_is_a_scikit_learn_estimator():
     """sklearn.base.clone gives an unfitted copy with the same parameters; cross_val_score runs
     it over sklearn's KFold and its fold-0 score is the project's CV fold 0 (the same folds and

@@ -186,6 +186,10 @@ class GraspQualityRegressor(RegressorMixin, BaseEstimator):
                                 history_size=s.history_size, line_search_fn="strong_wolfe",
                                 tolerance_grad=tolerance_grad, tolerance_change=tolerance_change)
         best_of_iter: dict[int, float] = {}
+        # the points evaluated by the latest iteration's line search: (weights, loss) pairs, so
+        # that the loss at the final weights is read back instead of computed by one more
+        # full-batch forward pass (the same weights give the same float32 loss bit for bit)
+        evaluated: list[tuple[object, float]] = []
 
         def closure():
             opt.zero_grad()
@@ -196,12 +200,17 @@ class GraspQualityRegressor(RegressorMixin, BaseEstimator):
             k = opt.state[w].get("n_iter", 0)
             value = float(loss.detach())
             if k > 0:
+                if k not in best_of_iter:
+                    evaluated.clear()
                 best_of_iter[k] = min(value, best_of_iter.get(k, math.inf))
+            evaluated.append((w.detach().clone(), value))
             return loss
 
         opt.step(closure)
-        with torch.no_grad():
-            final = float(torch.mean((networks.forward(st, w, x) - t) ** 2))
+        final = next((v for p, v in reversed(evaluated) if torch.equal(p, w.detach())), None)
+        if final is None:  # not a point of the last line search: evaluate it
+            with torch.no_grad():
+                final = float(torch.mean((networks.forward(st, w, x) - t) ** 2))
         curve = [math.sqrt(best_of_iter[k]) for k in sorted(best_of_iter)]
         if curve:
             curve[-1] = math.sqrt(final)
