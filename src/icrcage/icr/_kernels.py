@@ -745,6 +745,7 @@ def _transpose_bits(src, src_mask, dst, dst_mask, nthreads, union, erode, adj_pt
         # Destination block-row yb is made of tile (xb, yb) of every source block-row xb,
         # transposed: each thread writes its own rows only.
         block = np.empty(64, np.uint64)
+        raw = np.empty(64, np.uint64)
         row = np.empty(mw, np.uint64)
         while True:
             yb = _next_chunk(counter)
@@ -766,19 +767,39 @@ def _transpose_bits(src, src_mask, dst, dst_mask, nthreads, union, erode, adj_pt
                     continue
                 s0 = xb << 6
                 s1 = min(n, s0 + 64)
+                # the tile's words first, then their erosion: a neighbour within the block-row
+                # is read from the tile (most are, in Morton order), and a zero word needs none
                 nonzero = False
                 for r in range(64):
                     word = ZERO
                     if s0 + r < s1:
                         word = src[s0 + r, yb]  # zero outside the masks
-                        if erode:
-                            for q in range(adj_ptr[s0 + r], adj_ptr[s0 + r + 1]):
-                                word &= src[adj_idx[q], yb]
-                    block[r] = word
+                    raw[r] = word
                     if word != ZERO:
                         nonzero = True
                 if not nonzero:
                     continue
+                if erode:
+                    nonzero = False
+                    for r in range(s1 - s0):
+                        word = raw[r]
+                        if word != ZERO:
+                            for q in range(adj_ptr[s0 + r], adj_ptr[s0 + r + 1]):
+                                j = adj_idx[q]
+                                if s0 <= j < s1:
+                                    word &= raw[j - s0]
+                                else:
+                                    word &= src[j, yb]
+                            if word != ZERO:
+                                nonzero = True
+                        block[r] = word
+                    for r in range(s1 - s0, 64):
+                        block[r] = ZERO
+                    if not nonzero:
+                        continue
+                else:
+                    for r in range(64):
+                        block[r] = raw[r]
                 _transpose64(block)
                 for r in range(r0, r1):
                     dst[r, xb] = block[r - r0]
