@@ -49,7 +49,7 @@ REMOTE_JOBS = {"mesh": 3, "icr": 18, "figures": 3, "features": 1, "cage": 5, "ph
 REMOTE_RUNS = {"mesh": 3, "icr": 18, "figures": 3, "features": 1, "cage": 5, "physics": 7,
                "learn": 8}
 LOCAL_RULES = {"tables", "learn_tables", "physics_correlations", "survey_plan", "survey_tables",
-               "paper"}
+               "paper", "icr_mlflow"}
 SLURM_COMMANDS = ("sbatch", "squeue", "sinfo", "scancel", "scontrol", "sacct", "srun", "salloc",
                   "sacctmgr", "sshare", "sstat", "sprio", "sview", "strigger", "sattach", "sbcast",
                   "sreport", "sdiag", "scrontab", "sh5util")
@@ -133,7 +133,7 @@ def test_profile_resources_dry_run(tmp_path):
                         "tables": {"60"}, "cage": {"30"}, "physics": {"30"}, "learn_cv": {"60"},
                         "learn_ablation": {"60"}, "learn_predict": {"30"}, "learn_tables": {"60"},
                         "learn_figures": {"15"}, "physics_correlations": {"60"},
-                        "survey_plan": {"60"}, "survey_tables": {"60"}}
+                        "survey_plan": {"60"}, "survey_tables": {"60"}, "icr_mlflow": {"60"}}
     for r in resources["icr"]:
         assert "mem_mb=<TBD>" in r and "gpu=0" in r, r
     # a cuda variant asks for one GPU, of the model named by $ICRCAGE_GPU_MODEL

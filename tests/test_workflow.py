@@ -34,6 +34,8 @@ _CAGE_ON = bool(config.compose([], config_dir=REPO / "config")["cage"].get("enab
 SURVEY_JOBS = {"survey_plan": 1, "survey_tables": 1}
 #: the paper's index (icrcage report): one job, after every other; it runs again whenever any does
 PAPER = {"paper": 1}
+#: the ICR jobs' MLflow runs, logged at once from their records: one job whenever an ICR job runs
+ICR_MLFLOW = {"icr_mlflow": 1}
 #: ... and with the physics stage (issue 13) its dataset D_P: the best structure's CV, its
 #: ablations and its final network once more; one physics job per object of the feature table
 _PHYSICS_ON = bool(config.compose([], config_dir=REPO / "config")["physics"]["enabled"])
@@ -113,18 +115,18 @@ def test_paper_dag():
     cage = len(feature_objects(config.compose([], config_dir=REPO / "config")["features"]))
     assert cage > 13
     physics = {"physics": cage, "physics_correlations": 1} if _PHYSICS_ON else {}
-    assert counts == {"mesh": 13, "icr": 13 * 3 * 3, "tables": 1, "figures": 13, "features": 1,
-                      "cage": cage, **physics, **LEARN_PAPER, **PAPER, "all": 1}
+    assert counts == {"mesh": 13, "icr": 13 * 3 * 3, **ICR_MLFLOW, "tables": 1, "figures": 13,
+                      "features": 1, "cage": cage, **physics, **LEARN_PAPER, **PAPER, "all": 1}
 
 
 def test_quick_dag_and_sweeps():
     physics = {"physics": 7, "physics_correlations": 1} if _PHYSICS_ON else {}
-    assert dry_run("experiment=quick") == {"mesh": 3, "icr": 18, "tables": 1, "figures": 3,
-                                           "features": 1, "cage": 5, **physics, **LEARN_QUICK,
-                                           **PAPER, "all": 1}
+    assert dry_run("experiment=quick") == {"mesh": 3, "icr": 18, **ICR_MLFLOW, "tables": 1,
+                                           "figures": 3, "features": 1, "cage": 5, **physics,
+                                           **LEARN_QUICK, **PAPER, "all": 1}
     # without the physics stage: no physics job, no dataset D_P
     assert dry_run("experiment=quick physics.enabled=false") == {
-        "mesh": 3, "icr": 18, "tables": 1, "figures": 3, "features": 1, "cage": 5,
+        "mesh": 3, "icr": 18, **ICR_MLFLOW, "tables": 1, "figures": 3, "features": 1, "cage": 5,
         **{**LEARN_QUICK, "learn_cv": 2, "learn_ablation": 1, "learn_predict": 1}, **PAPER,
         "all": 1}
     # a sweep over thetas: one folder per value
@@ -529,10 +531,10 @@ def test_quick_rerun_triggers(quick_run):
     # timing repeats: the timed ICR runs and what reads them; meshes untouched
     # (the reference variant keeps its own count: icr.timing.repeats_by_variant)
     counts = dry_run("experiment=quick icr.timing.repeats=2", cwd=work)
-    assert counts == {"icr": 12, "tables": 1, "figures": 3, **PAPER, "all": 1}
+    assert counts == {"icr": 12, **ICR_MLFLOW, "tables": 1, "figures": 3, **PAPER, "all": 1}
     # one more theta: only the new ICR folders, then the tables
     assert dry_run("experiment=quick icr.thetas=[10,20,15]", cwd=work) == {
-        "icr": 9, "tables": 1, **PAPER, "all": 1}
+        "icr": 9, **ICR_MLFLOW, "tables": 1, **PAPER, "all": 1}
     # the 2D feature stage, and the physics labels (mu = tan theta)
     reads_table = {"physics_correlations": 1} if _PHYSICS_ON else {}
     physics = {"physics": 7, **reads_table} if _PHYSICS_ON else {}
@@ -555,7 +557,7 @@ def test_quick_rerun_triggers(quick_run):
         "learn_figures": 1, **PAPER, "all": 1}
     # a fixed object's own config section: that mesh and what reads it (its params changed)
     assert dry_run("experiment=quick mesh.objects.sphere_s.grid=5", cwd=work) == {
-        "mesh": 1, "icr": 6, "tables": 1, "figures": 1, **PAPER, "all": 1}
+        "mesh": 1, "icr": 6, **ICR_MLFLOW, "tables": 1, "figures": 1, **PAPER, "all": 1}
     # ... and again when a polygon it reads changes (its content: Snakemake compares checksums
     # of newer inputs; last, as it leaves the copy out of date)
     square = work / "config" / "objects2d" / "square.yaml"

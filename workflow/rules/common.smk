@@ -129,11 +129,14 @@ def stage_outputs():
 
 # the paper's index (icrcage report), which reads them all
 PAPER_FILES = [f"{REPORT['paper_dir']}/paper.{ext}" for ext in ("csv", "md")]
+# the ICR jobs' MLflow runs, logged at once from their records (rule icr_mlflow)
+ICR_MLFLOW_INDEX = "results/logs/report/icr_mlflow.json"
 
 
 def final_outputs():
-    """The targets of the default rule: every stage's tables and figures and the paper's index."""
-    return [*stage_outputs(), *PAPER_FILES]
+    """The targets of the default rule: every stage's tables and figures, the paper's index and
+    the ICR jobs' MLflow runs."""
+    return [*stage_outputs(), *PAPER_FILES, ICR_MLFLOW_INDEX]
 
 
 def icr_root(input):
