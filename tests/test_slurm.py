@@ -133,7 +133,8 @@ def test_profile_resources_dry_run(tmp_path):
                         "tables": {"60"}, "cage": {"30"}, "physics": {"30"}, "learn_cv": {"60"},
                         "learn_ablation": {"60"}, "learn_predict": {"30"}, "learn_tables": {"60"},
                         "learn_figures": {"15"}, "physics_correlations": {"60"},
-                        "survey_plan": {"60"}, "survey_tables": {"60"}, "icr_mlflow": {"60"}}
+                        "survey_plan": {"60"}, "survey_tables": {"60"}, "icr_mlflow": {"60"},
+                        "paper": {"60"}}
     for r in resources["icr"]:
         assert "mem_mb=<TBD>" in r and "gpu=0" in r, r
     # a cuda variant asks for one GPU, of the model named by $ICRCAGE_GPU_MODEL
