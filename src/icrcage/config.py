@@ -236,6 +236,19 @@ def merge_defaults(defaults: Mapping[str, Any], section: Mapping[str, Any] | Non
     return out
 
 
+def value_at(tree: Mapping[str, Any], key: str, default: Any = KeyError) -> Any:
+    """The value at dotted ``key`` (``features.contacts.offset``) of ``tree``; a missing key
+    gives ``default``, or KeyError (naming the first missing part) when none is given."""
+    node: Any = tree
+    for part in key.split("."):
+        if not isinstance(node, Mapping) or part not in node:
+            if default is KeyError:
+                raise KeyError(part)
+            return default
+        node = node[part]
+    return node
+
+
 def section(cfg: Mapping[str, Any], name: str) -> dict:
     """The section of one stage (``mesh``, ``icr``, ``report``, ``tracking``, or any other
     top-level group of the tree) as a plain dict."""

@@ -346,15 +346,7 @@ def describe(sweep: Sweep) -> str:
 # helpers
 
 
-def _get(cfg: Mapping[str, Any], key: str, default: Any = KeyError) -> Any:
-    node: Any = cfg
-    for part in key.split("."):
-        if not isinstance(node, Mapping) or part not in node:
-            if default is KeyError:
-                raise KeyError(part)
-            return default
-        node = node[part]
-    return node
+_get = icfg.value_at
 
 
 def _without(value: Any, key: str, skip: set[str]) -> Any:

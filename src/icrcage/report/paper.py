@@ -205,12 +205,12 @@ PAPER: tuple[PaperItem, ...] = (
 
 def config_value(tree: Mapping[str, Any], key: str) -> Any:
     """The value at dotted ``key`` of ``tree``; UserError (one line) if it is not there."""
-    node: Any = tree
-    for part in key.split("."):
-        if not isinstance(node, Mapping) or part not in node:
-            raise UserError(f"{key}: not in the config tree")
-        node = node[part]
-    return node
+    from icrcage.config import value_at
+
+    try:
+        return value_at(tree, key)
+    except KeyError:
+        raise UserError(f"{key}: not in the config tree") from None
 
 
 def item_folder(tree: Mapping[str, Any], item: PaperItem, root: Path | None = None) -> Path:
