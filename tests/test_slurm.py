@@ -81,6 +81,28 @@ def is_timing(column: str) -> bool:
     return bool({"s", "ms"} & set(column.split("_"))) or column.startswith("speedup")
 
 
+#: one comparison in a paper.csv headline: "<ours> ~ published <theirs>: n=4, 4 equal, Spearman 0.60"
+_PAIR = re.compile(r"^(?P<ours>\S+) ~ published (?P<theirs>\S+): (?P<rest>.*)$")
+
+
+def without_timings(row: dict[str, str]) -> dict[str, str]:
+    """A paper.csv row with what is computed from measured times set aside: the Spearman of a
+    pair whose regenerated column is a timing (``reference_ms ~ published cpu_ms``), and the
+    ``spearman`` column when the row's first pair is one; counts and exact matches stay."""
+    row = dict(row)
+    words = row["headline"].split("; ")
+    first_timed = False
+    for i, word in enumerate(words):
+        m = _PAIR.match(word)
+        if m and is_timing(m["ours"]):
+            words[i] = re.sub(r", Spearman -?[0-9.]+$", "", word)
+            first_timed = first_timed or not any(_PAIR.match(w) for w in words[:i])
+    row["headline"] = "; ".join(words)
+    if first_timed:
+        row["spearman"] = ""
+    return row
+
+
 def jobs_by_rule(output: str) -> dict[str, str]:
     """Snakemake job id -> rule name, from the "rule <name>: ... jobid: <n>" blocks of a run."""
     out = {}
@@ -312,6 +334,8 @@ def test_slurm_tables_equal_local(slurm_run, request):
             continue
         columns = [c for c in want[0] if not is_timing(c)]
         assert set(got[0]) == set(want[0]), name
+        if name.name == "paper.csv":  # its rows quote Spearman's rho of the timed tables
+            got, want = [without_timings(r) for r in got], [without_timings(r) for r in want]
         assert [{c: r[c] for c in columns} for r in got] == \
             [{c: r[c] for c in columns} for r in want], name
     # the feature table, every column (f_pc from the cage jobs included), bit for bit
