@@ -16,6 +16,7 @@ import re
 import shutil
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -518,46 +519,46 @@ def test_quick_report_lists_the_tables_and_figures(quick_run):
 def test_quick_rerun_triggers(quick_run):
     """Nothing to redo; a changed key reruns exactly the jobs whose section it touches."""
     work, _ = quick_run
-    assert dry_run("experiment=quick", cwd=work) == {}
-    # figures only: their theta (the ICR results at theta 10 exist already)
-    assert dry_run("experiment=quick icr.figure_theta=10", cwd=work) == {
-        "figures": 3, **PAPER, "all": 1}
-    # figures only: a drawing setting
-    assert dry_run("experiment=quick report.figures.dpi=50", cwd=work) == {
-        "figures": 3, **PAPER, "all": 1}
-    # tables only: a table title
-    assert dry_run("experiment=quick report.tables.table1.title=T1", cwd=work) == {
-        "tables": 1, **PAPER, "all": 1}
-    # timing repeats: the timed ICR runs and what reads them; meshes untouched
-    # (the reference variant keeps its own count: icr.timing.repeats_by_variant)
-    counts = dry_run("experiment=quick icr.timing.repeats=2", cwd=work)
-    assert counts == {"icr": 12, **ICR_MLFLOW, "tables": 1, "figures": 3, **PAPER, "all": 1}
-    # one more theta: only the new ICR folders, then the tables
-    assert dry_run("experiment=quick icr.thetas=[10,20,15]", cwd=work) == {
-        "icr": 9, **ICR_MLFLOW, "tables": 1, **PAPER, "all": 1}
-    # the 2D feature stage, and the physics labels (mu = tan theta)
     reads_table = {"physics_correlations": 1} if _PHYSICS_ON else {}
     physics = {"physics": 7, **reads_table} if _PHYSICS_ON else {}
-    assert dry_run("experiment=quick features.theta_deg=15", cwd=work) == {
-        "features": 1, **physics, **LEARN_QUICK, **PAPER, "all": 1}
-    # partial cages: a cage setting reruns every cage job and what reads f_pc
-    assert dry_run("experiment=quick cage.physics.trials=4", cwd=work) == {
-        "cage": 5, "features": 1, **reads_table, **LEARN_QUICK, **PAPER, "all": 1}
+    expected = {
+        # nothing to redo
+        "": {},
+        # figures only: their theta (the ICR results at theta 10 exist already)
+        "icr.figure_theta=10": {"figures": 3, **PAPER, "all": 1},
+        # figures only: a drawing setting
+        "report.figures.dpi=50": {"figures": 3, **PAPER, "all": 1},
+        # tables only: a table title
+        "report.tables.table1.title=T1": {"tables": 1, **PAPER, "all": 1},
+        # timing repeats: the timed ICR runs and what reads them; meshes untouched
+        # (the reference variant keeps its own count: icr.timing.repeats_by_variant)
+        "icr.timing.repeats=2": {"icr": 12, **ICR_MLFLOW, "tables": 1, "figures": 3, **PAPER,
+                                 "all": 1},
+        # one more theta: only the new ICR folders, then the tables
+        "icr.thetas=[10,20,15]": {"icr": 9, **ICR_MLFLOW, "tables": 1, **PAPER, "all": 1},
+        # the 2D feature stage, and the physics labels (mu = tan theta)
+        "features.theta_deg=15": {"features": 1, **physics, **LEARN_QUICK, **PAPER, "all": 1},
+        # partial cages: a cage setting reruns every cage job and what reads f_pc
+        "cage.physics.trials=4": {"cage": 5, "features": 1, **reads_table, **LEARN_QUICK,
+                                  **PAPER, "all": 1},
+        # learning: training settings rerun every network; a drawing setting only the best grasps
+        "learn.train.iterations=30": {**LEARN_QUICK, **PAPER, "all": 1},
+        "learn.best_grasps.k=10": {"learn_figures": 1, **PAPER, "all": 1},
+        # a fixed object's own config section: that mesh and what reads it (its params changed)
+        "mesh.objects.sphere_s.grid=5": {"mesh": 1, "icr": 6, **ICR_MLFLOW, "tables": 1,
+                                         "figures": 1, **PAPER, "all": 1},
+    }
     if _PHYSICS_ON:
         # physics labels: a model setting reruns every physics job and what reads D_P; the
         # correlations' bins only that step
-        assert dry_run("experiment=quick physics.trials=2", cwd=work) == {
-            "features": 1, **physics, **LEARN_QUICK, **PAPER, "all": 1}
-        assert dry_run("experiment=quick physics.correlations.bins=5", cwd=work) == {
-            **reads_table, **PAPER, "all": 1}
-    # learning: training settings rerun every network; a drawing setting only the best grasps
-    assert dry_run("experiment=quick learn.train.iterations=30", cwd=work) == {
-        **LEARN_QUICK, **PAPER, "all": 1}
-    assert dry_run("experiment=quick learn.best_grasps.k=10", cwd=work) == {
-        "learn_figures": 1, **PAPER, "all": 1}
-    # a fixed object's own config section: that mesh and what reads it (its params changed)
-    assert dry_run("experiment=quick mesh.objects.sphere_s.grid=5", cwd=work) == {
-        "mesh": 1, "icr": 6, **ICR_MLFLOW, "tables": 1, "figures": 1, **PAPER, "all": 1}
+        expected["physics.trials=2"] = {"features": 1, **physics, **LEARN_QUICK, **PAPER,
+                                        "all": 1}
+        expected["physics.correlations.bins=5"] = {**reads_table, **PAPER, "all": 1}
+    # dry runs only read the workflow copy: two at a time (each is mostly Snakemake's start)
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        counts = dict(zip(expected, pool.map(
+            lambda key: dry_run(f"experiment=quick {key}".strip(), cwd=work), expected)))
+    assert counts == expected
     # ... and again when a polygon it reads changes (its content: Snakemake compares checksums
     # of newer inputs; last, as it leaves the copy out of date)
     square = work / "config" / "objects2d" / "square.yaml"
