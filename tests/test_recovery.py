@@ -106,15 +106,19 @@ def test_kill_9_then_rerun(tmp_path):
     env = workflow_env()
     logs = work / "results" / "logs" / "mesh"
 
-    def wrote_one():
-        return any("wrote" in p.read_text(errors="replace") for p in logs.glob("*.log"))
+    def one_is_working():
+        # a mesh job logs "<object>: loading" only once its MLflow run is open (stage_run comes
+        # first), and its work takes longer than our poll: killed now, it is cut off with its
+        # run open and its outputs not all written. (Waiting for "wrote" raced the run's end,
+        # a few tenths of a second later, and lost on a quiet machine.)
+        return any(": loading" in p.read_text(errors="replace") for p in logs.glob("*.log"))
 
     with open(tmp_path / "first.log", "w") as out:
         first = subprocess.Popen(cmd, cwd=work, env=env, stdout=out, stderr=subprocess.STDOUT,
                                  start_new_session=True)
         try:
-            _wait_for(lambda: first.poll() is not None or (logs.is_dir() and wrote_one()), 240,
-                      "a mesh job's outputs")
+            _wait_for(lambda: first.poll() is not None or (logs.is_dir() and one_is_working()),
+                      240, "a mesh job at work")
             assert first.poll() is None, (tmp_path / "first.log").read_text()[-3000:]
         finally:
             os.killpg(first.pid, signal.SIGKILL)
@@ -143,4 +147,4 @@ def test_kill_9_then_rerun(tmp_path):
     assert not [k for k in status if k[1] == "RUNNING"], sorted(status)
     assert len(status[("pipeline", "KILLED")]) == 1  # the killed invocation
     assert len(status[("pipeline", "FINISHED")]) == 1  # the rerun
-    assert status.get(("mesh", "KILLED")), sorted(status)  # the job cut off while logging
+    assert status.get(("mesh", "KILLED")), sorted(status)  # the job cut off with its run open
