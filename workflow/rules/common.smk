@@ -129,7 +129,8 @@ def stage_outputs():
 
 # the paper's index (icrcage report), which reads them all
 PAPER_FILES = [f"{REPORT['paper_dir']}/paper.{ext}" for ext in ("csv", "md")]
-# the ICR jobs' MLflow runs, logged at once from their records (rule icr_mlflow)
+# the ICR jobs' MLflow runs: each job's record, logged at once by rule icr_mlflow into its index
+ICR_RECORD = "results/icr/{object}/theta{theta}/{variant}/mlflow_run.json"
 ICR_MLFLOW_INDEX = "results/logs/report/icr_mlflow.json"
 
 

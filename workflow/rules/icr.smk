@@ -7,7 +7,7 @@ rule icr:
         regions="results/icr/{object}/theta{theta}/{variant}/regions.npz",
         best_icr="results/icr/{object}/theta{theta}/{variant}/best_icr.ply",
         # the job's MLflow run, logged by rule icr_mlflow (the job never imports MLflow)
-        record="results/icr/{object}/theta{theta}/{variant}/mlflow_run.json",
+        record=ICR_RECORD,
     log:
         "results/logs/icr/{object}/theta{theta}/{variant}.log",
     params:
@@ -42,7 +42,7 @@ rule icr_mlflow:
     input:
         # every ICR job's record: the jobs whose summaries the tables read
         records=expand(
-            "results/icr/{object}/theta{theta}/{variant}/mlflow_run.json",
+            ICR_RECORD,
             object=ICR_OBJECTS,
             theta=THETAS,
             variant=VARIANTS,
