@@ -11,11 +11,15 @@ A 320-triangle sphere (the work is negligible), ``icrcage icr MESH --theta 20 --
   workflow's ICR jobs do; then ``icrcage track`` logs all the records of the ``defer`` runs at
   once (timed twice: the second time finds them logged and logs nothing);
 * ``stage-on``, ``stage-off``: not ICR, a stage job's MLflow part alone (:data:`STAGE_JOB`), with
-  tracking on and off: the price a cage, physics or figures job pays for its run.
+  tracking on and off: the price a cage, physics or figures job paid for its run when it opened
+  it itself;
+* ``stage-record``: the same job as the workflow runs it now (``$ICRCAGE_RUN_RECORDS`` set): it
+  only writes its run's record; then the records of all its rounds are logged at once
+  (:func:`icrcage.run_records.log_folder`, what the Snakefile's ``onsuccess`` does), timed.
 
     python benchmarks/icr_startup.py                      # every mode; 7 rounds
     python benchmarks/icr_startup.py --modes off direct --pairs 5
-    python benchmarks/icr_startup.py --modes stage-off stage-on
+    python benchmarks/icr_startup.py --modes stage-off stage-on stage-record --records 0
 
 Everything is written under a temporary folder (``--keep DIR`` keeps it there).
 """
@@ -32,7 +36,7 @@ import tempfile
 import time
 from pathlib import Path
 
-MODES = ("off", "direct", "defer", "stage-off", "stage-on")
+MODES = ("off", "direct", "defer", "stage-off", "stage-on", "stage-record")
 #: a stage job's MLflow part alone (what a cage, physics or figures job pays for its run): a
 #: fresh process opens a stage run with 40 params, logs 5 metrics and 2 files; "stage-off" is the
 #: same process with tracking off, so the difference is the price of the run
@@ -100,6 +104,8 @@ def main(argv=None) -> int:
             if mode.startswith("stage-"):
                 cmd = [sys.executable, "-c", STAGE_JOB, *artifacts]
                 run_env = {**env, tracking.ENV_ENABLED: "0" if mode == "stage-off" else "1"}
+                if mode == "stage-record":
+                    run_env[tracking.ENV_RECORDS] = str(root / "stage-records")
             start = time.perf_counter()
             done = subprocess.run(cmd, env=run_env, capture_output=True, text=True)
             if done.returncode:
@@ -130,6 +136,13 @@ def main(argv=None) -> int:
                                env=env, check=True, capture_output=True)
                 print(f"icrcage track, {n} records, {label}: "
                       f"{time.perf_counter() - start:.2f} s (load {_load()})")
+    if "stage-record" in args.modes:
+        from icrcage import run_records
+
+        start = time.perf_counter()
+        done = run_records.log_folder(root / "stage-records")
+        print(f"log_folder, {done['new']} stage records: {time.perf_counter() - start:.2f} s "
+              f"in this process, MLflow imported (load {_load()})")
     tracking.end_parent_run(parent)
     print(f"load after: {_load()}")
     if args.keep is None:

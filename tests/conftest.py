@@ -21,7 +21,8 @@ REPO = Path(__file__).resolve().parents[1]
 WORKFLOW_FILES = ("Snakefile", "config", "workflow", "profiles", "data")  # data: the paper's silhouettes
 #: variables of the calling shell that must not leak into a workflow run
 _RUN_ENV_DROP = ("MLFLOW_TRACKING_URI", "ICRCAGE_PARENT_RUN_ID", "ICRCAGE_TRACKING",
-                 "ICRCAGE_MLFLOW_ARTIFACTS", "ICRCAGE_CONFIG_DIR", "SNAKEMAKE_PROFILE")
+                 "ICRCAGE_MLFLOW_ARTIFACTS", "ICRCAGE_RUN_RECORDS", "ICRCAGE_CONFIG_DIR",
+                 "SNAKEMAKE_PROFILE")
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -39,11 +40,13 @@ def private_config_cache(tmp_path_factory):
 @pytest.fixture(scope="session", autouse=True)
 def private_tracking_store(tmp_path_factory):
     store = tmp_path_factory.mktemp("mlflow") / "mlflow.db"
-    keys = ("MLFLOW_TRACKING_URI", "ICRCAGE_PARENT_RUN_ID", "ICRCAGE_MLFLOW_ARTIFACTS")
+    keys = ("MLFLOW_TRACKING_URI", "ICRCAGE_PARENT_RUN_ID", "ICRCAGE_MLFLOW_ARTIFACTS",
+            "ICRCAGE_RUN_RECORDS")
     saved = {k: os.environ.get(k) for k in keys}
     os.environ["MLFLOW_TRACKING_URI"] = f"sqlite:///{store}"
     os.environ["ICRCAGE_MLFLOW_ARTIFACTS"] = str(store.parent / "mlruns")
     os.environ.pop("ICRCAGE_PARENT_RUN_ID", None)
+    os.environ.pop("ICRCAGE_RUN_RECORDS", None)  # stage runs opened at once, not recorded
     yield store
     for key, value in saved.items():
         if value is None:

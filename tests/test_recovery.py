@@ -1,9 +1,12 @@
 """kill -9, then rerun: stale runs become KILLED, a stage with errors is FAILED, the rerun completes.
 
 The end-to-end case is the quick experiment's sphere mesh jobs in a temporary copy of the workflow,
-its snakemake process group killed with SIGKILL just after a job wrote its outputs (while it
-still logs them to MLflow, so they are marked incomplete), then `--unlock` (the README's
-stale-lock line) and a plain rerun: the default profile reruns the incomplete job.
+its snakemake process group killed with SIGKILL while a job is at work (its outputs not all
+written, so they are marked incomplete), then `--unlock` (the README's stale-lock line) and a
+plain rerun: the default profile reruns the incomplete job. The workflow's jobs record their
+runs (tracking.RecordedRun) and the invocation logs them at its end: the killed job leaves no
+run, the killed invocation's run is marked KILLED, and the rerun logs the records of the jobs
+that had finished before the kill.
 """
 
 import os
@@ -107,7 +110,7 @@ def test_kill_9_then_rerun(tmp_path):
     logs = work / "results" / "logs" / "mesh"
 
     def one_is_working():
-        # a mesh job logs "<object>: loading" only once its MLflow run is open (stage_run comes
+        # a mesh job logs "<object>: loading" only once its stage run is open (stage_run comes
         # first), and its work takes longer than our poll: killed now, it is cut off with its
         # run open and its outputs not all written. (Waiting for "wrote" raced the run's end,
         # a few tenths of a second later, and lost on a quiet machine.)
@@ -125,6 +128,9 @@ def test_kill_9_then_rerun(tmp_path):
             first.wait()
     _wait_for(lambda: _group_gone(first.pid), 30, "the killed jobs to end")
     assert any((work / ".snakemake" / "incomplete").iterdir()), "no job was cut off"
+    # the runs of the jobs that ended before the kill: records the killed invocation never logged
+    records = work / "results" / "logs" / "mlflow_records"
+    left = len(list(records.glob("*/mlflow_run.json"))) if records.is_dir() else 0
 
     # the lock of the killed invocation stays: one line says what to do (README)
     locked = subprocess.run(cmd, cwd=work, env=env, capture_output=True, text=True, timeout=300)
@@ -147,4 +153,10 @@ def test_kill_9_then_rerun(tmp_path):
     assert not [k for k in status if k[1] == "RUNNING"], sorted(status)
     assert len(status[("pipeline", "KILLED")]) == 1  # the killed invocation
     assert len(status[("pipeline", "FINISHED")]) == 1  # the rerun
-    assert status.get(("mesh", "KILLED")), sorted(status)  # the job cut off with its run open
+    # the job cut off had its run open as a record, never written: it left no run at all
+    assert {k for k in status if k[0] == "mesh"} == {("mesh", "FINISHED")}, sorted(status)
+    # every mesh job that ended has its run: those before the kill (logged by the rerun) and
+    # the rerun's own
+    ran = rerun.stdout.count("rule mesh:") + rerun.stderr.count("rule mesh:")
+    assert ran >= 1 and len(status[("mesh", "FINISHED")]) == left + ran, (left, ran)
+    assert not list(records.glob("*/mlflow_run.json"))  # all logged

@@ -2,6 +2,9 @@
 
 The workflow's ICR jobs write their run as ``mlflow_run.json`` (``icrcage icr --defer-track``)
 without importing MLflow; ``icrcage track`` (rule ``icr_mlflow``) logs the records, once each.
+Every other job of the workflow (``$ICRCAGE_RUN_RECORDS`` set) writes its stage run, children
+included, as a record too (tracking.RecordedRun); the Snakefile logs them at the end
+(run_records.log_folder).
 """
 
 from __future__ import annotations
@@ -44,7 +47,7 @@ def store(store_dir, monkeypatch):
     """The module's store named by the environment (as the workflow's jobs see it) and a new
     parent run in it, the invocation's; every other tracking variable cleared."""
     for var in (tracking.ENV_PARENT, tracking.ENV_ENABLED, tracking.ENV_SWEEP_RUNS,
-                tracking.ENV_SLURM_JOB):
+                tracking.ENV_SLURM_JOB, tracking.ENV_RECORDS):
         monkeypatch.delenv(var, raising=False)
     uri = tracking.normalize_uri(f"sqlite:///{store_dir / 'mlflow.db'}")
     monkeypatch.setenv(tracking.ENV_URI, uri)
@@ -281,3 +284,176 @@ def test_track_cli_one_line_errors(tmp_path, capsys, store):
     with pytest.raises(UserError, match="not a run record"):
         run_records.read_record(bad)
     assert record["id"]
+
+
+# ---- a workflow's stage runs: recorded by the job, logged at the end --------------------------
+
+#: a stage job as the learning jobs log theirs: params, metrics, two artifacts (a file, a
+#: folder) and two children (folds) with a history each; argv: its output folder, and "fail"
+#: to end with an error after the folds
+STAGE_JOB = """
+import sys
+from pathlib import Path
+from icrcage.tracking import child_run, stage_run
+out = Path(sys.argv[1])
+(out / "figs").mkdir(parents=True, exist_ok=True)
+(out / "table.csv").write_text("a,b\\n1,2\\n")
+(out / "figs" / "f.png").write_bytes(b"not a png")
+(out / "model.pt").write_bytes(b"a model")  # deleted once logged, as a temporary file is
+try:
+    with stage_run("learn", {"section": {"k": 1, "name": "x"}, "out": out.name},
+                   run_name="cv N_t20d",
+                   tags={"icrcage.dataset": "D_S"}) as run:
+        run.log_metrics({"rmse": 0.5, "nested": {"a": 2}})
+        run.log_artifact(out / "table.csv", "tables")
+        run.log_artifacts(out / "figs", "figures")
+        run.log_artifact(out / "model.pt", "model")
+        (out / "model.pt").unlink()
+        (out / "table.csv").write_text("rewritten after it was logged")
+        for k in range(2):
+            with child_run(run, f"cv N_t20d fold {k}", params={"fold": k}) as fold:
+                fold.log_history("train_rmse", [0.3, 0.2, float("nan"), 0.1 * k])
+                fold.log_metrics({"test_rmse": 0.25 + k})
+        if sys.argv[2:] == ["fail"]:
+            raise RuntimeError("the stage failed")
+except RuntimeError:
+    pass
+print(sorted(m for m in sys.modules if m.split(".")[0] == "mlflow"))
+"""
+
+
+def _stage_job(out: Path, records: Path | None = None, fail: bool = False) -> list:
+    """Run STAGE_JOB as a fresh process (recorded when ``records``); the mlflow modules it
+    imported."""
+    env = {k: v for k, v in os.environ.items() if k != tracking.ENV_RECORDS}
+    if records is not None:
+        env[tracking.ENV_RECORDS] = str(records)
+    proc = subprocess.run([sys.executable, "-c", STAGE_JOB, str(out), *(["fail"] if fail else [])],
+                          capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout.strip().splitlines()[-1].replace("'", '"'))
+
+
+def _tree(c, run):
+    """What a run says, process and record tags aside, with its children's, by run name."""
+    r = c.get_run(run.info.run_id)
+    children = sorted(_runs(c, run.info.run_id), key=lambda x: x.info.run_name)
+    history = {k: [(m.step, m.value) for m in c.get_metric_history(run.info.run_id, k)]
+               for k in r.data.metrics}
+    return {"name": r.info.run_name, "status": r.info.status, "params": r.data.params,
+            "metrics": r.data.metrics, "history": history,
+            "tags": {k: v for k, v in r.data.tags.items()
+                     if k not in PROCESS_TAGS and k != "mlflow.parentRunId"},
+            "artifacts": sorted(_artifacts(c, run.info.run_id)),
+            "children": [_tree(c, x) for x in children]}
+
+
+def _artifacts(c, run_id, path=None):
+    for a in c.list_artifacts(run_id, path):
+        yield from (_artifacts(c, run_id, a.path) if a.is_dir else [a.path])
+
+
+def test_a_recorded_stage_run_is_the_run_the_job_would_log(tmp_path, store):
+    """The same job with its run opened at once and recorded then logged by log_folder: the
+    recording job imports no MLflow, and the two runs say the same (params, metrics with their
+    histories, tags, artifacts, children)."""
+    c = store["client"]
+    assert _stage_job(tmp_path / "direct") != []  # logged at once: imports MLflow
+    (direct,) = _runs(c, store["parent"])
+    records = tmp_path / "records"
+    assert _stage_job(tmp_path / "recorded", records) == []  # recorded: no MLflow at all
+    (folder,) = records.iterdir()
+    record = run_records.read_record(folder / run_records.RECORD_FILE)
+    assert record["parent"] == store["parent"] and record["status"] == "FINISHED"
+    assert [ch["status"] for ch in record["children"]] == ["FINISHED", "FINISHED"]
+    assert [len(ch["metric_log"]) for ch in record["children"]] == [4, 4]  # NaN left out
+    # kept in the record's folder as they were when logged
+    kept = {a["artifact_path"]: folder / a["path"] for a in record["artifact_files"]}
+    assert kept["tables"].read_text() == "a,b\n1,2\n" and kept["model"].read_bytes() == b"a model"
+    assert (kept["figures"] / "f.png").is_file()
+    assert [r.info.run_id for r in _runs(c, store["parent"])] == [direct.info.run_id]
+    assert run_records.log_folder(records) == {"new": 1, "found": 0, "off": 0, "left": 0}
+    assert not folder.exists()  # logged: its record is gone
+    (logged,) = [r for r in _runs(c, store["parent"]) if r.info.run_id != direct.info.run_id]
+    want = _tree(c, direct)
+    assert want["artifacts"] == ["figures/f.png", "model/model.pt", "tables/table.csv"]
+    for name in ("tables/table.csv", "model/model.pt"):
+        assert (Path(c.download_artifacts(logged.info.run_id, name, str(tmp_path / "dl")))
+                .read_bytes() == (Path(c.download_artifacts(direct.info.run_id, name,
+                                                             str(tmp_path / "dl0"))).read_bytes()))
+    assert [ch["history"]["train_rmse"] for ch in want["children"]] == [
+        [(0, 0.3), (1, 0.2), (3, 0.0)], [(0, 0.3), (1, 0.2), (3, 0.1)]]
+    assert want["params"] == {"section.k": "1", "section.name": "x", "out": "direct"}
+    assert want["tags"]["icrcage.stage"] == "learn" and want["tags"]["icrcage.dataset"] == "D_S"
+    got = _tree(c, logged)
+    assert (got["params"].pop("out"), want["params"].pop("out")) == ("recorded", "direct")
+    assert got == want
+    assert logged.data.tags[run_records.TAG_RECORD] == record["id"]
+    assert run_records.log_folder(records) == {"new": 0, "found": 0, "off": 0, "left": 0}
+
+
+def test_a_failed_stage_is_recorded_failed(tmp_path, store):
+    records = tmp_path / "records"
+    _stage_job(tmp_path / "out", records, fail=True)
+    assert run_records.log_folder(records)["new"] == 1
+    (run,) = _runs(store["client"], store["parent"])
+    assert run.info.status == "FAILED"
+    folds = _runs(store["client"], run.info.run_id)
+    assert sorted(f.info.status for f in folds) == ["FINISHED", "FINISHED"]
+
+
+def test_log_folder_leaves_what_it_cannot_log(tmp_path, store, caplog):
+    """A file that is not a record and a record whose artifact is gone: one warning each,
+    both left for the next invocation; the good record is logged."""
+    records = tmp_path / "records"
+    _stage_job(tmp_path / "good", records)
+    _stage_job(tmp_path / "gone", records)
+    gone = [f for f in records.iterdir()
+            if "gone" in json.loads((f / run_records.RECORD_FILE).read_text())["params"].get(
+                "out", "")]
+    assert len(gone) == 1
+    (kept,) = (gone[0] / "files").rglob("table.csv")
+    kept.unlink()
+    (records / "killed" / "files" / "0").mkdir(parents=True)  # a job killed: files, no record
+    (records / "bad").mkdir()
+    (records / "bad" / run_records.RECORD_FILE).write_text("{not json")
+    with caplog.at_level("WARNING", logger="icrcage.run_records"):
+        done = run_records.log_folder(records)
+    assert done == {"new": 1, "found": 0, "off": 0, "left": 2}
+    lines = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert len(lines) == 2 and all("left for the next invocation" in m for m in lines)
+    assert any("table.csv: artifact of run record" in m for m in lines)
+    assert any("not a run record (not JSON" in m for m in lines)
+    assert sorted(f.name for f in records.iterdir()) == sorted(["bad", gone[0].name])  # no "killed"
+    assert len(_runs(store["client"], store["parent"])) == 1
+
+
+def test_a_recorded_run_left_unfinished_is_logged_anew_with_its_children(tmp_path, store):
+    records = tmp_path / "records"
+    _stage_job(tmp_path / "out", records)
+    (folder,) = records.iterdir()
+    record = run_records.read_record(folder / run_records.RECORD_FILE)
+    c = store["client"]
+    exp = c.get_run(store["parent"]).info.experiment_id
+    half = c.create_run(exp, run_name="cv N_t20d", tags={run_records.TAG_RECORD: record["id"],
+                                                        "mlflow.parentRunId": store["parent"]})
+    child = c.create_run(exp, tags={run_records.TAG_RECORD: record["children"][0]["id"],
+                                    "mlflow.parentRunId": half.info.run_id})
+    assert run_records.log_folder(records)["new"] == 1
+    for run in (half, child):
+        assert c.get_run(run.info.run_id).info.lifecycle_stage == "deleted"
+    (logged,) = _runs(c, store["parent"])
+    assert logged.info.status == "FINISHED" and len(_runs(c, logged.info.run_id)) == 2
+
+
+def test_a_malformed_child_record_is_one_line(tmp_path):
+    record = tracking.new_record("learn", {"a": 1})
+    record["children"] = [{"id": "x", "run_name": "fold 0"}]
+    path = tracking.write_record(tmp_path / "r", record)
+    with pytest.raises(UserError, match="child run of run record without a valid 'tags'"):
+        run_records.read_record(path)
+    record["children"] = []
+    record["metric_log"] = [["rmse", "high", 0, 1]]
+    tracking.write_record(tmp_path / "r", record)
+    with pytest.raises(UserError, match="malformed metric_log entry"):
+        run_records.read_record(path)

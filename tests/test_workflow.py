@@ -50,7 +50,7 @@ LEARN_QUICK = {"learn_cv": 2 + _PHYSICS_ON, "learn_ablation": _SETS, "learn_pred
 def _env() -> dict[str, str]:
     env = {k: v for k, v in os.environ.items()
            if k not in (tracking.ENV_URI, tracking.ENV_PARENT, tracking.ENV_ENABLED,
-                        tracking.ENV_ARTIFACTS,
+                        tracking.ENV_ARTIFACTS, tracking.ENV_RECORDS,
                         "ICRCAGE_CONFIG_DIR", "SNAKEMAKE_PROFILE")}
     env["PATH"] = f"{BIN}{os.pathsep}{env.get('PATH', '')}"
     return env

@@ -40,7 +40,6 @@ import json
 import logging
 import os
 import time
-import uuid
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -49,9 +48,9 @@ from icrcage import tracking
 from icrcage.errors import UserError
 
 #: A job's run record, beside its outputs.
-RECORD_FILE = "mlflow_run.json"
+RECORD_FILE = tracking.RECORD_FILE
 #: The records' format (a record of another format is refused, one line).
-FORMAT = "icrcage.run_record/1"
+FORMAT = tracking.RECORD_FORMAT
 #: Tag of a run logged from a record: the record's id.
 TAG_RECORD = "icrcage.record"
 #: Tags of a run logged from a record: the host and pid of the job that wrote it.
@@ -63,6 +62,10 @@ LOCK_SUFFIX = ".records.lock"
 _KEYS = {"format": str, "id": str, "stage": str, "run_name": str, "track": bool, "tags": dict,
          "params": dict, "metrics": dict, "artifacts": list, "process": dict, "start_ms": int,
          "end_ms": int, "status": str}
+#: what a stage run's record adds (optional: an ICR job's record has none of them)
+_RECORDED_KEYS = ("metric_log", "artifact_files", "children")
+_CHILD_KEYS = {"id": str, "run_name": str, "tags": dict, "params": dict, "metrics": dict,
+               "artifacts": list, "process": dict, "start_ms": int, "end_ms": int, "status": str}
 _log = logging.getLogger(__name__)
 
 USAGE = "usage: icrcage track RECORD|DIR ... [--index FILE] [-q]"
@@ -89,29 +92,12 @@ def make_record(
     names relative to the record's folder; ``start_s``: when the job's work started (epoch
     seconds; default now). ``track=False``, or ``$ICRCAGE_TRACKING=0``: a record never logged.
     """
-    parent, all_tags = tracking.job_tags(stage, tags)
-    process = {k: all_tags.pop(k) for k in (tracking.TAG_HOST, tracking.TAG_PID,
-                                            tracking.TAG_PID_START)}
-    all_tags.pop("mlflow.parentRunId", None)  # the record's parent says it
-    off = os.environ.get(tracking.ENV_ENABLED, "").strip().lower() in ("0", "false", "off", "no")
-    now = time.time()
-    return {
-        "format": FORMAT,
-        "id": uuid.uuid4().hex,
-        "stage": stage,
-        "run_name": run_name or stage,
-        "track": bool(track) and not off,
-        "parent": parent,
-        "tags": all_tags,
-        "params": tracking.flatten(params or {}),
-        "metrics": {tracking.metric_name(k): v
-                    for k, v in tracking._flatten_numbers(metrics or {}).items()},
-        "artifacts": [str(a) for a in artifacts],
-        "process": process,
-        "start_ms": int(1000 * (now if start_s is None else start_s)),
-        "end_ms": int(1000 * now),
-        "status": "FINISHED",
-    }
+    record = tracking.new_record(stage, params, run_name, tags, start_s=start_s, track=track)
+    record["metrics"] = {tracking.metric_name(k): v
+                         for k, v in tracking._flatten_numbers(metrics or {}).items()}
+    record["artifacts"] = [str(a) for a in artifacts]
+    record["end_ms"] = int(1000 * time.time())
+    return record
 
 
 def record_text(record: Mapping[str, Any]) -> str:
@@ -134,7 +120,33 @@ def read_record(path: str | os.PathLike) -> dict:
             raise UserError(f"{path}: run record without a valid {key!r}")
     if record.get("parent") is not None and not isinstance(record["parent"], str):
         raise UserError(f"{path}: run record without a valid 'parent'")
+    _check_recorded(record, path)
     return record
+
+
+def _check_recorded(record: dict, path, where: str = "run record") -> None:
+    """The keys a stage run's record adds (:class:`icrcage.tracking.RecordedRun`): every entry
+    of ``metric_log`` ``[name, value, step, time_ms]``, of ``artifact_files`` a ``path``, of
+    ``children`` a record of the same keys (format, stage, parent and track aside). Records
+    without them (an ICR job's of an earlier version) get them empty."""
+    for key in _RECORDED_KEYS:
+        record.setdefault(key, [])
+        if not isinstance(record[key], list):
+            raise UserError(f"{path}: {where} without a valid {key!r}")
+    for entry in record["metric_log"]:
+        if not (isinstance(entry, list) and len(entry) == 4 and isinstance(entry[0], str)
+                and all(isinstance(x, (int, float)) for x in entry[1:])):
+            raise UserError(f"{path}: {where} with a malformed metric_log entry {entry!r}")
+    for entry in record["artifact_files"]:
+        if not (isinstance(entry, dict) and isinstance(entry.get("path"), str)):
+            raise UserError(f"{path}: {where} with a malformed artifact_files entry {entry!r}")
+    for child in record["children"]:
+        if not isinstance(child, dict):
+            raise UserError(f"{path}: {where} with a malformed child {child!r}")
+        for key, kind in _CHILD_KEYS.items():
+            if not isinstance(child.get(key), kind):
+                raise UserError(f"{path}: child run of {where} without a valid {key!r}")
+        _check_recorded(child, path, "child run of a run record")
 
 
 def find_records(paths: Iterable[str | os.PathLike]) -> list[Path]:
@@ -174,11 +186,7 @@ def log_records(records: Sequence[tuple[Mapping[str, Any], str | os.PathLike]],
     if not cfg["enabled"] or not todo:
         return out
     for k in todo:  # every artifact is there before anything is logged
-        record, folder = records[k]
-        for name in record["artifacts"]:
-            if not (Path(folder) / name).is_file():
-                raise UserError(f"{Path(folder) / name}: artifact of run record "
-                                f"{record['id']} is missing")
+        _check_artifacts(*records[k])
     c = tracking.client(cfg["uri"])
     with tracking._sqlite_lock(cfg["uri"], LOCK_SUFFIX):
         parents = _parents(c, {records[k][0]["parent"] for k in todo}, cfg)
@@ -190,12 +198,32 @@ def log_records(records: Sequence[tuple[Mapping[str, Any], str | os.PathLike]],
             if done:
                 out[k].update(run_id=done[0].info.run_id, logged="found")
                 continue
-            for run in runs:  # left unfinished by a logger that failed or was killed
+            # left unfinished by a logger that failed or was killed: the run and its children
+            for run in runs + [r for child in _descendants(record)
+                               for r in existing.get(child["id"], [])]:
                 tracking._retry(c.delete_run, run.info.run_id)
             parent, experiment_id = parents[record["parent"]]
             out[k].update(run_id=_log_one(c, record, Path(folder), parent, experiment_id),
                           logged="new")
     return out
+
+
+def _descendants(record: Mapping[str, Any]) -> list:
+    """The child records of ``record``, theirs, and so on."""
+    out = []
+    for child in record.get("children", ()):
+        out += [child, *_descendants(child)]
+    return out
+
+
+def _check_artifacts(record: Mapping[str, Any], folder: str | os.PathLike) -> None:
+    """A UserError naming the first artifact of ``record`` (or of a child) that is missing."""
+    for one in (record, *_descendants(record)):
+        paths = [Path(folder) / name for name in one["artifacts"]]
+        paths += [Path(folder) / a["path"] for a in one.get("artifact_files", ())]
+        for path in paths:
+            if not path.exists():
+                raise UserError(f"{path}: artifact of run record {one['id']} is missing")
 
 
 def _parents(c, ids: set, cfg: Mapping[str, Any]) -> dict:
@@ -250,6 +278,8 @@ def _log_one(c, record: Mapping[str, Any], folder: Path, parent: str | None,
     try:
         params = [Param(k, str(v)) for k, v in record["params"].items()]
         metrics = [Metric(k, float(v), record["end_ms"], 0) for k, v in record["metrics"].items()]
+        metrics += [Metric(k, float(v), int(t), int(step))
+                    for k, v, step, t in record.get("metric_log", ())]
         while params or metrics:  # MLflow's limits: 100 params, 1000 entries per batch
             tracking._retry(c.log_batch, run_id, params=params[:100], metrics=metrics[:500])
             params, metrics = params[100:], metrics[500:]
@@ -257,10 +287,59 @@ def _log_one(c, record: Mapping[str, Any], folder: Path, parent: str | None,
             parent_dir = str(Path(name).parent)
             tracking._retry(c.log_artifact, run_id, str(folder / name),
                             None if parent_dir == "." else parent_dir)
+        for a in record.get("artifact_files", ()):
+            log = c.log_artifacts if a.get("folder") else c.log_artifact
+            tracking._retry(log, run_id, str(folder / a["path"]), a.get("artifact_path"))
+        for child in record.get("children", ()):  # before this run ends: a run found FINISHED
+            _log_one(c, child, folder, run_id, experiment_id)  # has all its children
         status = record["status"]
     finally:
         tracking._retry(c.set_terminated, run_id, status, end_time=record["end_ms"])
     return run_id
+
+
+def log_folder(folder: str | os.PathLike,
+               tracking_section: Mapping[str, Any] | None = None) -> dict[str, int]:
+    """Log every run record below ``folder`` (one folder per record: the stage runs of a
+    workflow's jobs, ``$ICRCAGE_RUN_RECORDS``) and remove the folders of those logged.
+
+    Called by the Snakefile's ``onsuccess`` and ``onerror`` in the main process, after the jobs
+    (no job of the invocation still writes one). A record that cannot be logged (not a record,
+    an artifact gone) is named in one warning and left where it is, for the next invocation; the
+    others are logged. A folder without a record (its job was killed before its run ended) is
+    removed. Returns the counts: ``new``, ``found`` (logged before), ``off`` (not tracked) and
+    ``left``.
+    """
+    import shutil
+
+    folder = Path(folder)
+    files = sorted(folder.rglob(RECORD_FILE)) if folder.is_dir() else []
+    counts = {"new": 0, "found": 0, "off": 0, "left": 0}
+    # a folder without its record: a job killed before its run ended left only its artifacts
+    for orphan in (p for p in (folder.iterdir() if folder.is_dir() else ())
+                   if p.is_dir() and not (p / RECORD_FILE).exists()):
+        shutil.rmtree(orphan, ignore_errors=True)
+    good = []
+    for f in files:
+        try:
+            record = read_record(f)
+            _check_artifacts(record, f.parent)
+        except UserError as exc:
+            _log.warning("tracking: %s (left for the next invocation)", exc)
+            counts["left"] += 1
+            continue
+        good.append((record, f))
+    if not good:
+        return counts
+    start = time.monotonic()
+    for (_, f), done in zip(good, log_records([(r, f.parent) for r, f in good],
+                                              tracking_section)):
+        counts[done["logged"]] += 1
+        shutil.rmtree(f.parent, ignore_errors=True)
+    _log.info("tracking: %d stage run(s) logged from their records in %.1f s (%d logged before, "
+              "%d not tracked)", counts["new"], time.monotonic() - start, counts["found"],
+              counts["off"])
+    return counts
 
 
 def log_now(record: Mapping[str, Any], folder: str | os.PathLike,

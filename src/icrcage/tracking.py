@@ -25,7 +25,15 @@ Where the run goes:
 
 The Snakefile creates the database, the experiment and the parent run once, in the main process,
 before any job starts (:func:`start_parent_run`), and closes the parent run with
-:func:`end_parent_run`. MLflow is imported only when a run is opened.
+:func:`end_parent_run`. MLflow is imported only when a run is opened. A workflow's jobs do not
+open theirs: with ``$ICRCAGE_RUN_RECORDS`` set (the Snakefile sets it), :func:`stage_run` and
+:func:`child_run` write the run, its children (a learning job's folds), metrics, histories,
+tags and artifacts (kept beside it) as a *run record* (:class:`RecordedRun`, standard library
+only), and the main process logs every record when the invocation ends
+(:mod:`icrcage.run_records`): a job then spends no time importing MLflow or opening the store
+(about 5 s each,
+docs/benchmarks.md "ICR job start-up"). A job that fails writes its record ``FAILED``; a job
+killed with -9 writes none.
 
 Every run is tagged with the host, pid and start time of the process that opened it; a run left
 RUNNING by a process that is gone (``kill -9``) is marked ``KILLED`` by the next invocation on
@@ -36,6 +44,7 @@ but no exception (:meth:`StageRun.mark_failed`) ends its run ``FAILED``.
 from __future__ import annotations
 
 import contextlib
+import json
 import logging
 import math
 import os
@@ -43,6 +52,7 @@ import random
 import re
 import socket
 import time
+import uuid
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
@@ -62,6 +72,13 @@ ENV_SLURM_JOB = "SLURM_JOB_ID"
 TAG_SLURM_JOB = "slurm.job_id"
 #: where new experiments keep their artifacts (default: tracking.artifacts)
 ENV_ARTIFACTS = "ICRCAGE_MLFLOW_ARTIFACTS"
+#: A folder: a stage run opened while it is set is written there as a run record
+#: (:class:`RecordedRun`) instead of opened in MLflow; the Snakefile sets it for its jobs and logs
+#: the records when the invocation ends (:func:`icrcage.run_records.log_folder`).
+ENV_RECORDS = "ICRCAGE_RUN_RECORDS"
+#: A run record's file (one per record folder) and format (:mod:`icrcage.run_records`).
+RECORD_FILE = "mlflow_run.json"
+RECORD_FORMAT = "icrcage.run_record/1"
 #: The process that opened a run (every run carries them): a run still RUNNING whose process is
 #: gone was killed; the next pipeline invocation on that host marks it KILLED.
 TAG_HOST = "icrcage.host"
@@ -321,6 +338,81 @@ class StageRun:
         self.set_tags({"icrcage.error": reason[:5000]})
 
 
+class RecordedRun(StageRun):
+    """A stage run kept as a run record (a dict) for a logger to replay later, not opened in
+    MLflow: what :func:`stage_run` yields while ``$ICRCAGE_RUN_RECORDS`` is set. The same
+    methods as :class:`StageRun`; children (:func:`child_run`) are records inside this one.
+    ``run_id`` is None: the run has no id until it is logged.
+
+    ``folder`` is the record's own folder (``$ICRCAGE_RUN_RECORDS/<id>``). An artifact is copied
+    there when logged, as MLflow copies it (not a hard link: a file rewritten in place would
+    change its link too): a file the job deletes or rewrites afterwards (a temporary model file)
+    is logged as it was.
+    """
+
+    def __init__(self, record: dict, folder: Path, _count: list | None = None):
+        super().__init__()
+        self.record = record
+        self.folder = Path(folder)
+        self._count = _count if _count is not None else [0]  # shared with the children
+
+    @property
+    def active(self) -> bool:
+        return True
+
+    def log_params(self, params: Mapping[str, Any]) -> None:
+        self.record["params"].update(flatten(params or {}))
+
+    def log_metrics(self, metrics: Mapping[str, Any], step: int | None = None) -> None:
+        now = int(time.time() * 1000)
+        self.record["metric_log"] += [[metric_name(k), v, step or 0, now]
+                                      for k, v in _flatten_numbers(metrics or {}).items()]
+
+    def log_history(self, key: str, values: Iterable[float], start_step: int = 0) -> None:
+        now, name = int(time.time() * 1000), metric_name(key)
+        self.record["metric_log"] += [[name, float(v), start_step + k, now]
+                                      for k, v in enumerate(values) if math.isfinite(float(v))]
+
+    def log_artifact(self, path: str | os.PathLike, artifact_path: str | None = None) -> None:
+        self._artifact(path, artifact_path, folder=False)
+
+    def log_artifacts(self, folder: str | os.PathLike, artifact_path: str | None = None) -> None:
+        self._artifact(folder, artifact_path, folder=True)
+
+    def _artifact(self, path, artifact_path, folder: bool) -> None:
+        import shutil
+
+        src = Path(path)
+        if not (src.is_dir() if folder else src.is_file()):
+            raise FileNotFoundError(f"{src}: no such {'folder' if folder else 'file'} to log")
+        kept = Path("files") / str(self._count[0]) / src.name  # below the record's folder
+        self._count[0] += 1
+        (self.folder / kept).parent.mkdir(parents=True, exist_ok=True)
+        if folder:
+            shutil.copytree(src, self.folder / kept)
+        else:
+            shutil.copy2(src, self.folder / kept)
+        self.record["artifact_files"].append(
+            {"path": kept.as_posix(), "artifact_path": artifact_path, "folder": folder})
+
+    def set_tags(self, tags: Mapping[str, Any]) -> None:
+        self.record["tags"].update({k: str(v) for k, v in tags.items()})
+
+    def child(self, run_name: str, params: Mapping[str, Any] | None = None,
+              tags: Mapping[str, Any] | None = None) -> "RecordedRun":
+        """A run nested under this one (its record kept inside this one's ``children``)."""
+        now = int(time.time() * 1000)
+        record = {"id": uuid.uuid4().hex, "run_name": run_name,
+                  "tags": {k: str(v) for k, v in (tags or {}).items()},
+                  "params": flatten(params or {}), "metrics": {}, "metric_log": [],
+                  "artifacts": [], "artifact_files": [], "children": [],
+                  "process": self.record["process"], "start_ms": now, "end_ms": now,
+                  "status": "RUNNING"}
+        self.record["children"].append(record)
+        return RecordedRun(record, self.folder, self._count)
+
+
+
 def _start_ticks(pid: int) -> str:
     """The start time of process ``pid`` in clock ticks since boot ("" where /proc has none)."""
     try:
@@ -437,6 +529,38 @@ def job_tags(stage: str,
     return parent, all_tags
 
 
+def new_record(stage: str, params: Mapping[str, Any] | None = None, run_name: str | None = None,
+               tags: Mapping[str, Any] | None = None, start_s: float | None = None,
+               track: bool = True) -> dict:
+    """The run record of one stage job's run as :func:`stage_run` would open it now: its parent
+    and tags (:func:`job_tags`), params (flattened), the process, no metrics or artifacts yet,
+    status FINISHED (:mod:`icrcage.run_records` says what each key means).
+
+    ``start_s``: when the job's work started (epoch seconds; default now). ``track=False``, or
+    ``$ICRCAGE_TRACKING=0``: a record that is never logged.
+    """
+    parent, all_tags = job_tags(stage, tags)
+    process = {k: all_tags.pop(k) for k in (TAG_HOST, TAG_PID, TAG_PID_START)}
+    all_tags.pop("mlflow.parentRunId", None)  # the record's parent says it
+    off = os.environ.get(ENV_ENABLED, "").strip().lower() in ("0", "false", "off", "no")
+    now = int(1000 * (time.time() if start_s is None else start_s))
+    return {"format": RECORD_FORMAT, "id": uuid.uuid4().hex, "stage": stage,
+            "run_name": run_name or stage, "track": bool(track) and not off, "parent": parent,
+            "tags": all_tags, "params": flatten(params or {}), "metrics": {}, "metric_log": [],
+            "artifacts": [], "artifact_files": [], "children": [], "process": process,
+            "start_ms": now, "end_ms": now, "status": "FINISHED"}
+
+
+def write_record(folder: str | os.PathLike, record: Mapping[str, Any]) -> Path:
+    """Write ``record`` as ``folder/mlflow_run.json`` (whole or not at all); its path."""
+    path = Path(folder) / RECORD_FILE
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(record, indent=1) + "\n")
+    os.replace(tmp, path)
+    return path
+
+
 @contextlib.contextmanager
 def stage_run(
     stage: str,
@@ -453,6 +577,12 @@ def stage_run(
     cfg = settings(tracking)
     if not cfg["enabled"]:
         yield StageRun()
+        return
+    records = os.environ.get(ENV_RECORDS)
+    if records:  # a workflow's job: the run is written as a record, logged at the end
+        record = new_record(stage, params, run_name, tags)
+        with _recorded(RecordedRun(record, Path(records) / record["id"])) as handle:
+            yield handle
         return
     c = client(cfg["uri"])
     parent, all_tags = job_tags(stage, tags)
@@ -480,12 +610,32 @@ def child_run(
     if not parent.active:
         yield StageRun()
         return
+    if isinstance(parent, RecordedRun):
+        with _recorded(parent.child(run_name, params, tags), write=False) as handle:
+            yield handle
+        return
     c = parent._client
     experiment_id = _retry(c.get_run, parent.run_id).info.experiment_id
     all_tags = {"mlflow.parentRunId": parent.run_id, **process_tags(),
                 **{k: str(v) for k, v in (tags or {}).items()}}
     with _open_run(c, experiment_id, run_name, all_tags, params) as handle:
         yield handle
+
+
+@contextlib.contextmanager
+def _recorded(handle: "RecordedRun", write: bool = True) -> Iterator["RecordedRun"]:
+    """Yield ``handle``; at the end set its record's status (FAILED on an error) and end time,
+    and write the record into its folder (a child's is written with its parent's: ``write``
+    False)."""
+    status = "FAILED"
+    try:
+        yield handle
+        status = "FAILED" if handle.failed else "FINISHED"
+    finally:
+        handle.record["status"] = status
+        handle.record["end_ms"] = int(time.time() * 1000)
+        if write:
+            write_record(handle.folder, handle.record)
 
 
 @contextlib.contextmanager

@@ -10,6 +10,7 @@ from snakemake.utils import min_version
 from icrcage import cluster
 from icrcage import config as icfg
 from icrcage import schemas
+from icrcage import run_records
 from icrcage import tracking
 from icrcage.errors import UserError
 from icrcage.grasp2d.stage import input_files as feature_inputs
@@ -64,11 +65,13 @@ os.environ.update({icfg.ENV_CONFIG_DIR: str(CONFIG_DIR)})
 if workflow.is_main_process:
     os.environ.setdefault(tracking.ENV_URI, tracking.tracking_uri(TRACKING))
     os.environ.setdefault(tracking.ENV_PARENT, "")
+    os.environ.setdefault(tracking.ENV_RECORDS, "")
 
 
 envvars:
     tracking.ENV_URI,
     tracking.ENV_PARENT,
+    tracking.ENV_RECORDS,
 
 
 MESH_OBJECTS = checked(object_names, MESH)
@@ -132,6 +135,9 @@ PAPER_FILES = [f"{REPORT['paper_dir']}/paper.{ext}" for ext in ("csv", "md")]
 # the ICR jobs' MLflow runs: each job's record, logged at once by rule icr_mlflow into its index
 ICR_RECORD = "results/icr/{object}/theta{theta}/{variant}/mlflow_run.json"
 ICR_MLFLOW_INDEX = "results/logs/report/icr_mlflow.json"
+# every other job's MLflow run: a record written here ($ICRCAGE_RUN_RECORDS), logged when the
+# invocation ends (onsuccess, onerror), so that no job imports MLflow
+STAGE_RECORDS = "results/logs/mlflow_records"
 
 
 def final_outputs():
@@ -485,6 +491,7 @@ onstart:
         env = {tracking.ENV_URI: uri}
         if run_id:
             env[tracking.ENV_PARENT] = run_id
+            env[tracking.ENV_RECORDS] = str(Path(STAGE_RECORDS).resolve())
             print(f"MLflow parent run {run_id} ({uri.split('?')[0]})")
             for hook in PARENT_RUN["on_start"]:
                 env.update(hook(run_id))
@@ -493,11 +500,22 @@ onstart:
         os.environ.update(env)
 
 
+def log_stage_records():
+    """Log the jobs' run records (STAGE_RECORDS) into the store, one line saying how many."""
+    if PARENT_RUN["id"]:
+        done = run_records.log_folder(STAGE_RECORDS, TRACKING)
+        print(f"MLflow: {done['new']} stage run(s) logged from {STAGE_RECORDS}"
+              + (f", {done['left']} record(s) left there (see the warnings)" if done["left"]
+                 else ""))
+
+
 onsuccess:
+    log_stage_records()
     tracking.end_parent_run(PARENT_RUN["id"], "FINISHED", TRACKING, log_file=log)
 
 
 onerror:
+    log_stage_records()
     for child in PARENT_RUN["children"]:
         tracking.end_parent_run(child, "FAILED", TRACKING)
     tracking.end_parent_run(PARENT_RUN["id"], "FAILED", TRACKING, log_file=log)
