@@ -140,8 +140,9 @@ class Point:
         for stage, spec in STAGES.items():
             for folder in spec.folders:
                 key = folder[1:]
-                if folder.startswith("@") and "/" not in key and _get(self.cfg, key, None) is not None:
-                    plain = _relative_to_results(_get(self.cfg, key), key)
+                if (folder.startswith("@") and "/" not in key
+                        and icfg.value_at(self.cfg, key, None) is not None):
+                    plain = _relative_to_results(icfg.value_at(self.cfg, key), key)
                     out.append(f"++{key}={self.folders[stage]}/{plain}")
         return out
 
@@ -157,9 +158,9 @@ class Point:
                     out[f"results/{folder}/"] = f"{self.folders[stage]}/{folder}/"
                 elif "/" in folder:
                     key, files = folder[1:].split("/", 1)
-                    if _get(self.cfg, key, None) is None:
+                    if icfg.value_at(self.cfg, key, None) is None:
                         continue
-                    plain = _relative_to_results(_get(self.cfg, key), key)
+                    plain = _relative_to_results(icfg.value_at(self.cfg, key), key)
                     out[f"{self.folders[_owner(key)]}/{plain}/{files}"] = (
                         f"{self.folders[stage]}/{plain}/{files}")
         return out
@@ -241,7 +242,7 @@ def check_axes(axes: Sequence[Axis], base: Mapping[str, Any], config_dir: Path) 
         if (config_dir / axis.key.replace(".", "/")).is_dir():
             continue  # a config group: its options are checked when a point is composed
         try:
-            default = _get(base, axis.key)
+            default = icfg.value_at(base, axis.key)
         except KeyError as exc:
             raise UserError(f"sweep: unknown key {axis.key!r}{_close_keys(base, axis.key, exc)}") from None
         for text, value in zip(axis.values, axis.parsed):
@@ -254,7 +255,7 @@ def check_axes(axes: Sequence[Axis], base: Mapping[str, Any], config_dir: Path) 
 def _as_base_type(axis: Axis, value: str, base: Mapping[str, Any]) -> str:
     """``20`` for a float key is written ``20.0``: the composed tree then holds the same value as
     the base's 20.0, so a point at the base value shares the base's stage folders (and params)."""
-    default = _get(base, axis.key, None)
+    default = icfg.value_at(base, axis.key, None)
     parsed = axis.parsed[axis.values.index(value)]
     if isinstance(default, float) and isinstance(parsed, int) and not isinstance(parsed, bool):
         return repr(float(parsed))
@@ -318,7 +319,7 @@ def stage_hashes(cfg: Mapping[str, Any]) -> dict[str, str]:
                if f.startswith("@")}
     for stage, spec in STAGES.items():
         skip = {*spec.ignore, *folders}
-        part = {key: _without(_get(cfg, key, None), key, skip) for key in spec.keys}
+        part = {key: _without(icfg.value_at(cfg, key, None), key, skip) for key in spec.keys}
         part["after"] = {s: hashes[s] for s in spec.after}
         text = json.dumps([stage, part], sort_keys=True, default=str)
         hashes[stage] = hashlib.sha256(text.encode()).hexdigest()[:10]
@@ -344,9 +345,6 @@ def describe(sweep: Sweep) -> str:
 
 # --------------------------------------------------------------------------------------------
 # helpers
-
-
-_get = icfg.value_at
 
 
 def _without(value: Any, key: str, skip: set[str]) -> Any:
@@ -391,7 +389,7 @@ def _short_keys(keys: Sequence[str]) -> dict[str, str]:
 
 def _close_keys(base: Mapping[str, Any], key: str, exc: KeyError) -> str:
     parent = key.rsplit(".", 1)[0] if "." in key else ""
-    node = _get(base, parent, None) if parent else base
+    node = icfg.value_at(base, parent, None) if parent else base
     if not isinstance(node, Mapping):
         return ""
     close = difflib.get_close_matches(key.rsplit(".", 1)[-1], [str(k) for k in node], n=3)
