@@ -21,6 +21,7 @@ import pytest
 
 from conftest import copy_workflow, workflow_env
 from icrcage import sweep as sweeps
+from icrcage.config import value_at
 from icrcage.errors import UserError
 
 REPO = Path(__file__).resolve().parents[1]
@@ -228,7 +229,7 @@ def seed_upstream(plain: Path, work: Path, point: sweeps.Point,
     new times: each stage's files are newer than its inputs (the workflow copy's config files)."""
     for stage in stages:
         for folder in sweeps.STAGES[stage].folders:
-            rel = (sweeps._relative_to_results(sweeps._get(point.cfg, folder[1:]), folder)
+            rel = (sweeps._relative_to_results(value_at(point.cfg, folder[1:]), folder)
                    if folder.startswith("@") else folder)
             if (plain / "results" / rel).is_dir():
                 shutil.copytree(plain / "results" / rel, work / point.folders[stage] / rel,
