@@ -64,8 +64,7 @@ _KEYS = {"format": str, "id": str, "stage": str, "run_name": str, "track": bool,
          "end_ms": int, "status": str}
 #: what a stage run's record adds (optional: an ICR job's record has none of them)
 _RECORDED_KEYS = ("metric_log", "artifact_files", "children")
-_CHILD_KEYS = {"id": str, "run_name": str, "tags": dict, "params": dict, "metrics": dict,
-               "artifacts": list, "process": dict, "start_ms": int, "end_ms": int, "status": str}
+_CHILD_KEYS = {k: kind for k, kind in _KEYS.items() if k not in ("format", "stage", "track")}
 _log = logging.getLogger(__name__)
 
 USAGE = "usage: icrcage track RECORD|DIR ... [--index FILE] [-q]"

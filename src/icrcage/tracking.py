@@ -292,10 +292,7 @@ class StageRun:
             return
         from mlflow.entities import Metric
 
-        now = int(time.time() * 1000)
-        items = []
-        for k, v in _flatten_numbers(metrics).items():
-            items.append(Metric(metric_name(k), v, now, step or 0))
+        items = [Metric(name, v, t, st) for name, v, st, t in _metric_entries(metrics, step)]
         for i in range(0, len(items), 500):
             _retry(self._client.log_batch, self.run_id, metrics=items[i : i + 500])
 
@@ -306,10 +303,8 @@ class StageRun:
             return
         from mlflow.entities import Metric
 
-        now = int(time.time() * 1000)
-        name = metric_name(key)
-        items = [Metric(name, float(v), now, start_step + k) for k, v in enumerate(values)
-                 if math.isfinite(float(v))]
+        items = [Metric(name, v, t, st) for name, v, st, t in
+                 _history_entries(key, values, start_step)]
         for i in range(0, len(items), 500):
             _retry(self._client.log_batch, self.run_id, metrics=items[i : i + 500])
 
@@ -338,6 +333,20 @@ class StageRun:
         self.set_tags({"icrcage.error": reason[:5000]})
 
 
+def _metric_entries(metrics: Mapping[str, Any], step: int | None) -> list[list]:
+    """``[name, value, step, time_ms]`` of each numeric metric (nested dicts flattened to
+    ``a.b``, names made valid for MLflow): what a run logs, now or from its record."""
+    now = int(time.time() * 1000)
+    return [[metric_name(k), v, step or 0, now] for k, v in _flatten_numbers(metrics).items()]
+
+
+def _history_entries(key: str, values: Iterable[float], start_step: int) -> list[list]:
+    """``[name, value, step, time_ms]`` of a metric's history, one per finite value."""
+    now, name = int(time.time() * 1000), metric_name(key)
+    return [[name, float(v), start_step + k, now] for k, v in enumerate(values)
+            if math.isfinite(float(v))]
+
+
 class RecordedRun(StageRun):
     """A stage run kept as a run record (a dict) for a logger to replay later, not opened in
     MLflow: what :func:`stage_run` yields while ``$ICRCAGE_RUN_RECORDS`` is set. The same
@@ -364,14 +373,10 @@ class RecordedRun(StageRun):
         self.record["params"].update(flatten(params or {}))
 
     def log_metrics(self, metrics: Mapping[str, Any], step: int | None = None) -> None:
-        now = int(time.time() * 1000)
-        self.record["metric_log"] += [[metric_name(k), v, step or 0, now]
-                                      for k, v in _flatten_numbers(metrics or {}).items()]
+        self.record["metric_log"] += _metric_entries(metrics or {}, step)
 
     def log_history(self, key: str, values: Iterable[float], start_step: int = 0) -> None:
-        now, name = int(time.time() * 1000), metric_name(key)
-        self.record["metric_log"] += [[name, float(v), start_step + k, now]
-                                      for k, v in enumerate(values) if math.isfinite(float(v))]
+        self.record["metric_log"] += _history_entries(key, values, start_step)
 
     def log_artifact(self, path: str | os.PathLike, artifact_path: str | None = None) -> None:
         self._artifact(path, artifact_path, folder=False)
@@ -401,13 +406,8 @@ class RecordedRun(StageRun):
     def child(self, run_name: str, params: Mapping[str, Any] | None = None,
               tags: Mapping[str, Any] | None = None) -> "RecordedRun":
         """A run nested under this one (its record kept inside this one's ``children``)."""
-        now = int(time.time() * 1000)
-        record = {"id": uuid.uuid4().hex, "run_name": run_name,
-                  "tags": {k: str(v) for k, v in (tags or {}).items()},
-                  "params": flatten(params or {}), "metrics": {}, "metric_log": [],
-                  "artifacts": [], "artifact_files": [], "children": [],
-                  "process": self.record["process"], "start_ms": now, "end_ms": now,
-                  "status": "RUNNING"}
+        record = _blank_record(run_name, {k: str(v) for k, v in (tags or {}).items()}, params,
+                               self.record["process"], "RUNNING")
         self.record["children"].append(record)
         return RecordedRun(record, self.folder, self._count)
 
@@ -543,12 +543,19 @@ def new_record(stage: str, params: Mapping[str, Any] | None = None, run_name: st
     process = {k: all_tags.pop(k) for k in (TAG_HOST, TAG_PID, TAG_PID_START)}
     all_tags.pop("mlflow.parentRunId", None)  # the record's parent says it
     off = os.environ.get(ENV_ENABLED, "").strip().lower() in ("0", "false", "off", "no")
+    return {"format": RECORD_FORMAT, "stage": stage, "track": bool(track) and not off,
+            "parent": parent, **_blank_record(run_name or stage, all_tags, params, process,
+                                              "FINISHED", start_s)}
+
+
+def _blank_record(run_name: str, tags: dict, params: Mapping[str, Any] | None, process: dict,
+                  status: str, start_s: float | None = None) -> dict:
+    """The keys a job's record and its children's share: a new id, no metrics or artifacts."""
     now = int(1000 * (time.time() if start_s is None else start_s))
-    return {"format": RECORD_FORMAT, "id": uuid.uuid4().hex, "stage": stage,
-            "run_name": run_name or stage, "track": bool(track) and not off, "parent": parent,
-            "tags": all_tags, "params": flatten(params or {}), "metrics": {}, "metric_log": [],
-            "artifacts": [], "artifact_files": [], "children": [], "process": process,
-            "start_ms": now, "end_ms": now, "status": "FINISHED"}
+    return {"id": uuid.uuid4().hex, "run_name": run_name, "tags": tags,
+            "params": flatten(params or {}), "metrics": {}, "metric_log": [], "artifacts": [],
+            "artifact_files": [], "children": [], "process": process, "start_ms": now,
+            "end_ms": now, "status": status}
 
 
 def write_record(folder: str | os.PathLike, record: Mapping[str, Any]) -> Path:
