@@ -472,9 +472,11 @@ def stable_pairs_cpu(points, normals, degenerate, theta_deg, cos2, threads, max2
     # Word masks (k.transpose_bits): the partners of an element fall into a few short runs of
     # words, so every pass visits those words only.
     mask, s_mask = np.zeros(k.mask_shape(n), np.uint64), np.zeros(k.mask_shape(n), np.uint64)
-    # the per-pair tests in vector lanes (3 dimensions): centres, normals and radii as rows
-    lanes = (np.ascontiguousarray(np.vstack([centres.T, normals.T, radii[None, :]]))
-             if points.shape[2] == 3 else np.zeros((7, 0)))
+    # the per-pair tests in vector lanes (3 dimensions): centres, normals, radii and the first
+    # extreme points as rows
+    lanes = (np.ascontiguousarray(np.vstack([centres.T, normals.T, radii[None, :],
+                                             points[:, 0, :].T]))
+             if points.shape[2] == 3 else np.zeros((10, 0)))
     # in slices of row groups, a progress line between them (at most one per Progress.every_s)
     bounds, decided = s0_slices(n)
     shown = Progress(log, f"icr: S^0 of {n} elements", int(decided[-1]), "element pairs",
