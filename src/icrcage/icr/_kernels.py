@@ -697,16 +697,11 @@ def s0_upper_pruned(points, normals, degenerate, centres, radii, lanes, cos2,
                                          grp_axis, grp_cos_pair, grp_cos_dir, grp_sin_dir, cos_dir,
                                          sin_dir, d):
                             continue
-                        if _must_pass(a, normals, centres, radii, g, grp_centre, grp_radius,
-                                      grp_axis, grp_cos_acc, grp_sin_acc, cos_acc, sin_acc,
-                                      d) and (
-                                not opening
-                                or _within(a, centres, g, grp_centre, grp_radius, max_open, d)):
-                            for b in range(start, stop):
-                                if not degenerate[b]:
-                                    word |= U1 << np.uint64(b & 63)
-                            continue
                         if in_lanes:
+                            # no group accept test here: the lanes accept a group's pairs for
+                            # about what the test costs (S^0 at 1 thread, CPU time: banana 155
+                            # -> 137 ms, cup 218 -> 197, power_drill 194 -> 179, sphere 374 ->
+                            # 373, cube 190 -> 200)
                             accepted, undecided = _lane_verdicts(
                                 a, start, stop, lanes, points, normals, centres, radii,
                                 cos_pair, cos_dir, sin_dir, cos_acc, sin_acc, max2, cos2)
@@ -717,6 +712,15 @@ def s0_upper_pruned(points, normals, degenerate, centres, radii, lanes, cos2,
                                 undecided &= undecided - U1
                                 if fc_elements(points, normals, a, (blk << 6) + bit, cos2):
                                     word |= U1 << np.uint64(bit)
+                            continue
+                        if _must_pass(a, normals, centres, radii, g, grp_centre, grp_radius,
+                                      grp_axis, grp_cos_acc, grp_sin_acc, cos_acc, sin_acc,
+                                      d) and (
+                                not opening
+                                or _within(a, centres, g, grp_centre, grp_radius, max_open, d)):
+                            for b in range(start, stop):
+                                if not degenerate[b]:
+                                    word |= U1 << np.uint64(b & 63)
                             continue
                         for b in range(start, stop):
                             if degenerate[b]:
