@@ -501,6 +501,65 @@ def _lane_verdicts(a, start, stop, lanes, points, normals, centres, radii, cos_p
 
 
 @njit(inline="always", cache=True)
+def _group_lanes(a, g0, g1, glanes, normals, centres, radii, cos_dir, sin_dir, opening, max_open):
+    """:func:`_may_pass` (and, with the opening, not :func:`_beyond`) of element ``a`` and the
+    groups ``g0 <= g < g1`` (at most 8, one block) at once, in 3 dimensions, in the same
+    arithmetic without a branch per group (``glanes``: (10, groups) float64, the groups'
+    centres' coordinates, their axes', their radii, ``grp_cos_pair``, ``grp_cos_dir`` and
+    ``grp_sin_dir`` as rows).
+
+    Returns
+    -------
+    may : uint64
+      Bit ``g - g0`` set where some pair of ``a`` and group ``g`` may be in S^0.
+    """
+    ax = centres[a, 0]
+    ay = centres[a, 1]
+    az = centres[a, 2]
+    nx = normals[a, 0]
+    ny = normals[a, 1]
+    nz = normals[a, 2]
+    ra = radii[a]
+    may = ZERO
+    for g in range(g0, g1):
+        ux = glanes[3, g]
+        uy = glanes[4, g]
+        uz = glanes[5, g]
+        dot_n = 0.0
+        dot_n -= nx * ux
+        dot_n -= ny * uy
+        dot_n -= nz * uz
+        dx = glanes[0, g] - ax
+        dy = glanes[1, g] - ay
+        dz = glanes[2, g] - az
+        dist2 = 0.0
+        dist2 += dx * dx
+        dist2 += dy * dy
+        dist2 += dz * dz
+        dot_a = 0.0
+        dot_a += dx * nx
+        dot_a += dy * ny
+        dot_a += dz * nz
+        dot_y = 0.0
+        dot_y += dx * ux
+        dot_y += dy * uy
+        dot_y += dz * uz
+        g_radius = glanes[6, g]
+        g_cos_dir = glanes[8, g]
+        reach = ra + g_radius
+        reach2 = reach * reach
+        clear = dist2 > reach2 * CLEAR
+        far = np.sqrt(max(dist2 - reach2, 0.0))  # |D| cos delta, as in _may_pass
+        reject = (dot_n < glanes[7, g]) | (clear & (
+            (abs(dot_a) < cos_dir * far - sin_dir * reach)
+            | ((g_cos_dir > -1.5) & (abs(dot_y) < g_cos_dir * far - glanes[9, g] * reach))))
+        if opening:  # _beyond
+            reject = reject | (np.sqrt(dist2) > (max_open + g_radius) * (1.0 + OPENING_MARGIN))
+        may |= (np.uint64(reject) ^ U1) << np.uint64(g - g0)
+    return may
+
+
+@njit(inline="always", cache=True)
 def _tile_may_pass(rg, blk, grp_centre, grp_radius, grp_axis, grp_cos_dir, grp_sin_dir,
                    grp_pair_angle, grp_cos_pair2, grp_sin_pair2, blk_centre, blk_radius, blk_axis,
                    blk_cos_dir, blk_sin_dir, blk_half, blk_cos_half, blk_sin_half, d):
@@ -574,7 +633,7 @@ def _within(a, centres, g, g_centre, g_radius, max_open, d):
 
 
 @njit(parallel=True, cache=True)
-def s0_upper_pruned(points, normals, degenerate, centres, radii, lanes, cos2,
+def s0_upper_pruned(points, normals, degenerate, centres, radii, lanes, glanes, cos2,
                     blk_centre, blk_radius, blk_axis, blk_cos_pair, blk_cos_dir, blk_sin_dir,
                     grp_centre, grp_radius, grp_axis, grp_cos_pair, grp_cos_dir, grp_sin_dir,
                     grp_cos_acc, grp_sin_acc, grp_pair_angle, grp_cos_pair2, grp_sin_pair2,
@@ -684,19 +743,29 @@ def s0_upper_pruned(points, normals, degenerate, centres, radii, lanes, cos2,
                                      sin_dir, d):
                         continue
                     word = ZERO
-                    for g in range(blk << 3, min((n + 7) >> 3, (blk + 1) << 3)):
+                    g_lo = max(blk << 3, a >> 3)  # the groups before a's: below the diagonal
+                    g_hi = min((n + 7) >> 3, (blk + 1) << 3)
+                    may = ZERO
+                    if in_lanes:
+                        may = _group_lanes(a, g_lo, g_hi, glanes, normals, centres, radii,
+                                           cos_dir, sin_dir, opening, max_open)
+                    for g in range(g_lo, g_hi):
+                        if in_lanes and not (may >> np.uint64(g - g_lo)) & U1:
+                            continue
                         start = g << 3
                         if start <= a:
                             start = a + 1
                         stop = min(n, (g + 1) << 3)
                         if start >= stop:
                             continue
-                        if opening and _beyond(a, centres, g, grp_centre, grp_radius, max_open, d):
-                            continue
-                        if not _may_pass(a, normals, centres, radii, g, grp_centre, grp_radius,
-                                         grp_axis, grp_cos_pair, grp_cos_dir, grp_sin_dir, cos_dir,
-                                         sin_dir, d):
-                            continue
+                        if not in_lanes:
+                            if opening and _beyond(a, centres, g, grp_centre, grp_radius,
+                                                   max_open, d):
+                                continue
+                            if not _may_pass(a, normals, centres, radii, g, grp_centre,
+                                             grp_radius, grp_axis, grp_cos_pair, grp_cos_dir,
+                                             grp_sin_dir, cos_dir, sin_dir, d):
+                                continue
                         if in_lanes:
                             # no group accept test here: the lanes accept a group's pairs for
                             # about what the test costs (S^0 at 1 thread, CPU time: banana 155

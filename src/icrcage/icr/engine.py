@@ -477,12 +477,17 @@ def stable_pairs_cpu(points, normals, degenerate, theta_deg, cos2, threads, max2
     lanes = (np.ascontiguousarray(np.vstack([centres.T, normals.T, radii[None, :],
                                              points[:, 0, :].T]))
              if points.shape[2] == 3 else np.zeros((10, 0)))
+    # and the element-against-group tests: the groups' bounds as rows
+    glanes = (np.ascontiguousarray(np.vstack([g_centre.T, g_axis.T, g_radius[None, :],
+                                              g_cos_pair, g_cos_dir, g_sin_dir]))
+              if points.shape[2] == 3 else np.zeros((10, 0)))
     # in slices of row groups, a progress line between them (at most one per Progress.every_s)
     bounds, decided = s0_slices(n)
     shown = Progress(log, f"icr: S^0 of {n} elements", int(decided[-1]), "element pairs",
                      every_s=PROGRESS_EVERY_S)
     for g0, g1, done in zip(bounds[:-1], bounds[1:], decided[1:]):
-        k.s0_upper_pruned(points, normals, degenerate, centres, radii, lanes, cos2, b_centre,
+        k.s0_upper_pruned(points, normals, degenerate, centres, radii, lanes, glanes, cos2,
+                          b_centre,
                           b_radius,
                           b_axis, b_cos_pair, b_cos_dir, b_sin_dir, g_centre, g_radius, g_axis,
                           g_cos_pair, g_cos_dir, g_sin_dir, g_cos_acc, g_sin_acc, g_pair_angle,
