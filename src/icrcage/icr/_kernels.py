@@ -966,6 +966,25 @@ def _erode_row(src, src_mask, adj_ptr, adj_idx, dst, dst_mask, i, cand):
         while old != ZERO:
             dst[i, (mk << 6) + _ctz(old)] = ZERO
             old &= old - U1
+    q0 = adj_ptr[i]
+    if adj_ptr[i + 1] - q0 == 3:
+        # three neighbours (every triangle of a closed manifold mesh): their rows held at once
+        j0 = adj_idx[q0]
+        j1 = adj_idx[q0 + 1]
+        j2 = adj_idx[q0 + 2]
+        for mk in range(mw):
+            m = cand[mk]
+            kept = ZERO
+            while m != ZERO:
+                bit = _ctz(m)
+                m &= m - U1
+                k = (mk << 6) + bit
+                word = src[i, k] & src[j0, k] & src[j1, k] & src[j2, k]
+                if word != ZERO:
+                    dst[i, k] = word
+                    kept |= U1 << np.uint64(bit)
+            dst_mask[i, mk] = kept
+        return
     for mk in range(mw):
         m = cand[mk]
         kept = ZERO
