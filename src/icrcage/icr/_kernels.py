@@ -832,6 +832,15 @@ def _transpose64(x):
         m ^= m << np.uint64(j)
 
 
+@njit(inline="always", cache=True)
+def _tile_word(raw, src, j, s0, s1, yb):
+    """Word ``yb`` of row ``j`` of ``src``: from ``raw`` (the words of rows s0 <= j < s1, the
+    tile being transposed) where it lies there."""
+    if s0 <= j < s1:
+        return raw[j - s0]
+    return src[j, yb]
+
+
 def transpose_bits(src, src_mask, dst, dst_mask, nthreads, union=False, adjacency=None):
     """``dst = src^T`` (``union``: ``dst = src^T | src``; ``adjacency``: ``dst = (E src)^T``, E
     the erosion of :func:`_erode_row`) for square bit matrices (n rows, w words, n <= 64 w).
@@ -914,12 +923,15 @@ def _transpose_bits(src, src_mask, dst, dst_mask, nthreads, union, erode, adj_pt
                     for r in range(s1 - s0):
                         word = raw[r]
                         if word != ZERO:
-                            for q in range(adj_ptr[s0 + r], adj_ptr[s0 + r + 1]):
-                                j = adj_idx[q]
-                                if s0 <= j < s1:
-                                    word &= raw[j - s0]
-                                else:
-                                    word &= src[j, yb]
+                            q0 = adj_ptr[s0 + r]
+                            q1 = adj_ptr[s0 + r + 1]
+                            if q1 - q0 == 3:  # as in _erode_row
+                                word &= _tile_word(raw, src, adj_idx[q0], s0, s1, yb)
+                                word &= _tile_word(raw, src, adj_idx[q0 + 1], s0, s1, yb)
+                                word &= _tile_word(raw, src, adj_idx[q0 + 2], s0, s1, yb)
+                            else:
+                                for q in range(q0, q1):
+                                    word &= _tile_word(raw, src, adj_idx[q], s0, s1, yb)
                             if word != ZERO:
                                 nonzero = True
                         block[r] = word
