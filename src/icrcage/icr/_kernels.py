@@ -823,8 +823,11 @@ def _transpose64(x):
     m = np.uint64(0x00000000FFFFFFFF)
     while j != 0:
         uj = np.uint64(j)
-        for k in range(64):
-            if (k & j) == 0:
+        # the rows k with bit j clear, as runs of j consecutive rows: the inner loop runs in
+        # vector lanes, a branch on k & j kept it scalar (the S^0 transpose of the ~20k sphere
+        # and orange at 1 thread, CPU time: 22.1 -> 20.6 and 21.1 -> 17.9 ms)
+        for base in range(0, 64, 2 * j):
+            for k in range(base, base + j):
                 t = ((x[k] >> uj) ^ x[k + j]) & m
                 x[k] ^= t << uj
                 x[k + j] ^= t
