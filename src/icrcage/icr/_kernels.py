@@ -560,6 +560,67 @@ def _group_lanes(a, g0, g1, glanes, normals, centres, radii, cos_dir, sin_dir, o
 
 
 @njit(inline="always", cache=True)
+def _tile_accepts(rg, g0, g1, glanes, opening, max_open):
+    """The accept test of :func:`_must_pass` with row group ``rg``'s sphere and normal cone in
+    place of one element's, for the groups ``g0 <= g < g1`` (``g0 > rg``, at most 8, one block)
+    at once, without a branch per group (``glanes`` as in :func:`_group_lanes`, with
+    ``grp_cos_acc`` and ``grp_sin_acc`` as rows 10 and 11): D within theta'' - beta_R - delta
+    of +-axis_R and theta'' - beta_B - delta of +-axis_B, with opposite signs, so that every
+    pair of the 8 x 8 is in S^0 (with the opening, every pair within it: :func:`_within`).
+
+    Returns
+    -------
+    whole : uint64
+      Bit ``g - g0`` set where every pair of ``rg`` and group ``g`` is in S^0.
+    """
+    cx = glanes[0, rg]
+    cy = glanes[1, rg]
+    cz = glanes[2, rg]
+    ux = glanes[3, rg]
+    uy = glanes[4, rg]
+    uz = glanes[5, rg]
+    r_radius = glanes[6, rg]
+    r_cos = glanes[10, rg]
+    r_sin = glanes[11, rg]
+    whole = ZERO
+    if r_cos < -1.5:
+        return whole
+    for g in range(g0, g1):
+        vx = glanes[3, g]
+        vy = glanes[4, g]
+        vz = glanes[5, g]
+        dx = glanes[0, g] - cx
+        dy = glanes[1, g] - cy
+        dz = glanes[2, g] - cz
+        dist2 = 0.0
+        dist2 += dx * dx
+        dist2 += dy * dy
+        dist2 += dz * dz
+        dot_r = 0.0
+        dot_r += dx * ux
+        dot_r += dy * uy
+        dot_r += dz * uz
+        dot_y = 0.0
+        dot_y += dx * vx
+        dot_y += dy * vy
+        dot_y += dz * vz
+        g_radius = glanes[6, g]
+        g_cos = glanes[10, g]
+        g_sin = glanes[11, g]
+        reach = r_radius + g_radius
+        reach2 = reach * reach
+        far = np.sqrt(max(dist2 - reach2, 0.0))  # |D| cos delta, as in _accepts
+        accept = ((g_cos > -1.5) & (dot_r * dot_y < 0.0) & (dist2 > reach2 * CLEAR)
+                  & (reach2 < r_sin * r_sin * dist2) & (reach2 < g_sin * g_sin * dist2)
+                  & (abs(dot_r) > r_cos * far + r_sin * reach)
+                  & (abs(dot_y) > g_cos * far + g_sin * reach))
+        if opening:  # every centre within the opening: _within with both spheres
+            accept = accept & (np.sqrt(dist2) + reach < max_open * (1.0 - OPENING_MARGIN))
+        whole |= np.uint64(accept) << np.uint64(g - g0)
+    return whole
+
+
+@njit(inline="always", cache=True)
 def _tile_may_pass(rg, blk, grp_centre, grp_radius, grp_axis, grp_cos_dir, grp_sin_dir,
                    grp_pair_angle, grp_cos_pair2, grp_sin_pair2, blk_centre, blk_radius, blk_axis,
                    blk_cos_dir, blk_sin_dir, blk_half, blk_cos_half, blk_sin_half, d):
@@ -643,8 +704,9 @@ def s0_upper_pruned(points, normals, degenerate, centres, radii, lanes, glanes, 
 
     Elements are bounded in blocks of 64 (one word) and groups of 8 consecutive elements: a
     bounding sphere and a normal cone (axis, half-angle beta) each. For a row group of 8 and a
-    block (:func:`_tile_may_pass`), then each element ``a`` of the row group and the block, then
-    each group of the block, conservative tests on the bounds decide, whatever the exact positions
+    block (:func:`_tile_may_pass`), then the row group and each group of the block
+    (:func:`_tile_accepts`), then each element ``a`` of the row group and the block, then each
+    group of the block, conservative tests on the bounds decide, whatever the exact positions
     inside them, that no pair can pass (the block or group is skipped) or, for a group, that every
     pair passes (its bits are set); every other pair gets the same reject and accept tests on its
     own two bounding spheres (:func:`_pair_verdict`), then, where they leave it open,
@@ -733,6 +795,23 @@ def s0_upper_pruned(points, normals, degenerate, centres, radii, lanes, glanes, 
                                       blk_centre, blk_radius, blk_axis, blk_cos_dir, blk_sin_dir,
                                       blk_half, blk_cos_half, blk_sin_half, d):
                     continue
+                # the groups before the row group's lie below the diagonal
+                g_lo = max(blk << 3, rg)
+                g_hi = min((n + 7) >> 3, (blk + 1) << 3)
+                # the groups after the row group's whose 64 pairs with it all pass (bits from
+                # g_lo), and their elements' bits
+                whole = ZERO
+                whole_bits = ZERO
+                if in_lanes and g_hi > max(g_lo, rg + 1):
+                    g_first = max(g_lo, rg + 1)
+                    whole = _tile_accepts(rg, g_first, g_hi, glanes, opening, max_open) << (
+                        np.uint64(g_first - g_lo))
+                    m = whole
+                    while m != ZERO:
+                        g = g_lo + _ctz(m)
+                        m &= m - U1
+                        whole_bits |= np.uint64(0xFF) << np.uint64((g & 7) << 3)
+                    whole_bits &= live[blk]
                 for a in range(rg << 3, min(n, (rg + 1) << 3)):
                     if degenerate[a]:
                         continue
@@ -742,13 +821,11 @@ def s0_upper_pruned(points, normals, degenerate, centres, radii, lanes, glanes, 
                                      blk_axis, blk_cos_pair, blk_cos_dir, blk_sin_dir, cos_dir,
                                      sin_dir, d):
                         continue
-                    word = ZERO
-                    g_lo = max(blk << 3, a >> 3)  # the groups before a's: below the diagonal
-                    g_hi = min((n + 7) >> 3, (blk + 1) << 3)
+                    word = whole_bits
                     may = ZERO
                     if in_lanes:
                         may = _group_lanes(a, g_lo, g_hi, glanes, normals, centres, radii,
-                                           cos_dir, sin_dir, opening, max_open)
+                                           cos_dir, sin_dir, opening, max_open) & ~whole
                     for g in range(g_lo, g_hi):
                         if in_lanes and not (may >> np.uint64(g - g_lo)) & U1:
                             continue
@@ -767,10 +844,10 @@ def s0_upper_pruned(points, normals, degenerate, centres, radii, lanes, glanes, 
                                              grp_sin_dir, cos_dir, sin_dir, d):
                                 continue
                         if in_lanes:
-                            # no group accept test here: the lanes accept a group's pairs for
-                            # about what the test costs (S^0 at 1 thread, CPU time: banana 155
-                            # -> 137 ms, cup 218 -> 197, power_drill 194 -> 179, sphere 374 ->
-                            # 373, cube 190 -> 200)
+                            # no element-against-group accept test here (the row group's is
+                            # above): the lanes accept a group's pairs for about what the test
+                            # costs (S^0 at 1 thread, CPU time: banana 155 -> 137 ms, cup 218
+                            # -> 197, power_drill 194 -> 179, sphere 374 -> 373, cube 190 -> 200)
                             accepted, undecided = _lane_verdicts(
                                 a, start, stop, lanes, points, normals, centres, radii,
                                 cos_pair, cos_dir, sin_dir, cos_acc, sin_acc, max2, cos2)

@@ -479,8 +479,9 @@ def stable_pairs_cpu(points, normals, degenerate, theta_deg, cos2, threads, max2
              if points.shape[2] == 3 else np.zeros((10, 0)))
     # and the element-against-group tests: the groups' bounds as rows
     glanes = (np.ascontiguousarray(np.vstack([g_centre.T, g_axis.T, g_radius[None, :],
-                                              g_cos_pair, g_cos_dir, g_sin_dir]))
-              if points.shape[2] == 3 else np.zeros((10, 0)))
+                                              g_cos_pair, g_cos_dir, g_sin_dir, g_cos_acc,
+                                              g_sin_acc]))
+              if points.shape[2] == 3 else np.zeros((12, 0)))
     # in slices of row groups, a progress line between them (at most one per Progress.every_s)
     bounds, decided = s0_slices(n)
     shown = Progress(log, f"icr: S^0 of {n} elements", int(decided[-1]), "element pairs",
