@@ -972,12 +972,6 @@ def _transpose_bits(src, src_mask, dst, dst_mask, nthreads, union, erode, adj_pt
                 break
             r0 = yb << 6
             r1 = min(n, r0 + 64)
-            for r in range(r0, r1):
-                for mk in range(mw):
-                    old = dst_mask[r, mk]
-                    while old != ZERO:
-                        dst[r, (mk << 6) + _ctz(old)] = ZERO
-                        old &= old - U1
             for mk in range(mw):
                 row[mk] = ZERO
             bit = U1 << np.uint64(yb & 63)
@@ -1027,7 +1021,12 @@ def _transpose_bits(src, src_mask, dst, dst_mask, nthreads, union, erode, adj_pt
                     dst[r, xb] = block[r - r0]
                 row[xb >> 6] |= U1 << np.uint64(xb & 63)
             for r in range(r0, r1):
+                # the old words of the tiles not written above (the others are overwritten)
                 for mk in range(mw):
+                    old = dst_mask[r, mk] & ~row[mk]
+                    while old != ZERO:
+                        dst[r, (mk << 6) + _ctz(old)] = ZERO
+                        old &= old - U1
                     dst_mask[r, mk] = row[mk]
                 if union:
                     for mk in range(mw):
