@@ -929,9 +929,10 @@ def transpose_bits(src, src_mask, dst, dst_mask, nthreads, union=False, adjacenc
     set when word ``k`` of the row may be non-zero; every word whose bit is clear is zero. The rows
     of the pair matrices are long but their partners fall into a few short runs (Morton order), so
     the kernels visit only the masked words. ``src_mask`` skips empty 64 x 64 tiles; ``dst_mask``
-    holds the old content of ``dst`` on entry (cleared here) and receives the new masks, per block
-    of 64 rows (a superset: a tile that is non-zero somewhere sets the bit for all its rows; with
-    ``union``, each row's own mask is added).
+    holds the old content of ``dst`` on entry (cleared here) and receives the new masks: exact
+    (a row's bit for a tile only where its transposed word is non-zero, so that the level pass's
+    erosion visits no word the transpose left empty); with ``union``, each row's own mask is
+    added (a superset where ``src_mask`` is one).
 
     Parameters
     ----------
@@ -966,6 +967,7 @@ def _transpose_bits(src, src_mask, dst, dst_mask, nthreads, union, erode, adj_pt
         block = np.empty(64, np.uint64)
         raw = np.empty(64, np.uint64)
         row = np.empty(mw, np.uint64)
+        exact = np.empty((64, mw), np.uint64)
         while True:
             yb = _next_chunk(counter)
             if yb >= w:
@@ -974,6 +976,8 @@ def _transpose_bits(src, src_mask, dst, dst_mask, nthreads, union, erode, adj_pt
             r1 = min(n, r0 + 64)
             for mk in range(mw):
                 row[mk] = ZERO
+                for r in range(64):
+                    exact[r, mk] = ZERO
             bit = U1 << np.uint64(yb & 63)
             for xb in range(w):
                 if not tiles[xb, yb >> 6] & bit:
@@ -1017,9 +1021,13 @@ def _transpose_bits(src, src_mask, dst, dst_mask, nthreads, union, erode, adj_pt
                     for r in range(64):
                         block[r] = raw[r]
                 _transpose64(block)
+                xbit = U1 << np.uint64(xb & 63)
                 for r in range(r0, r1):
-                    dst[r, xb] = block[r - r0]
-                row[xb >> 6] |= U1 << np.uint64(xb & 63)
+                    word = block[r - r0]
+                    dst[r, xb] = word
+                    if word != ZERO:
+                        exact[r - r0, xb >> 6] |= xbit
+                row[xb >> 6] |= xbit
             for r in range(r0, r1):
                 # the old words of the tiles not written above (the others are overwritten)
                 for mk in range(mw):
@@ -1027,7 +1035,7 @@ def _transpose_bits(src, src_mask, dst, dst_mask, nthreads, union, erode, adj_pt
                     while old != ZERO:
                         dst[r, (mk << 6) + _ctz(old)] = ZERO
                         old &= old - U1
-                    dst_mask[r, mk] = row[mk]
+                    dst_mask[r, mk] = exact[r - r0, mk]
                 if union:
                     for mk in range(mw):
                         m = src_mask[r, mk]
