@@ -268,10 +268,51 @@ def test_transpose_kernel_matches_numpy(n, union):
     _kernels.transpose_bits(matrix, mask, out, out_mask, 2, union=union)
     back = np.unpackbits(out.view(np.uint8), axis=1, bitorder="little")[:, :n].astype(bool)
     assert np.array_equal(back, (dense.T | dense) if union else dense.T)
-    # the new masks cover every non-zero word
+    # the new masks cover every non-zero word; without the union they name those words only
     exact = np.zeros_like(mask)
     _kernels.row_masks(out, exact, 2)
     assert not (exact & ~out_mask).any()
+    if not union:
+        assert np.array_equal(exact, out_mask)
+
+
+def test_cpu_set_up_kernels_match_their_numpy_definitions(banana_2k):
+    """The cpu back-end's set-up (compiled): centroids bit for bit those of Elements.centres (the
+    opening's exact test uses them), spheres and normal cones that cover their elements, the
+    Morton order, the renumbered elements and adjacency."""
+    from icrcage.icr.engine import _permuted, locality_order
+
+    el = from_mesh(*banana_2k)
+    el.degenerate[:5] = True  # a group of 8 with some degenerate elements
+    centres, radii = _kernels.element_spheres(el.points)
+    assert np.array_equal(centres, el.centres)
+    assert np.array_equal(radii, np.sqrt(((el.points - el.centres[:, None, :]) ** 2)
+                                         .sum(axis=2)).max(axis=1))
+    for size in (8, 64):
+        centre, radius, axis, half = _kernels.group_bounds(centres, radii, el.normals,
+                                                           el.degenerate, size)
+        g = np.arange(el.n) // size
+        good = ~el.degenerate
+        reach = np.linalg.norm(centres - centre[g], axis=1) + radii
+        assert (reach[good] <= radius[g][good] * (1 + 1e-12)).all()
+        angle = np.arccos(np.clip((el.normals * axis[g]).sum(axis=1), -1.0, 1.0))
+        assert (angle[good] <= half[g][good] + 1e-12).all()
+        assert np.allclose(np.linalg.norm(axis, axis=1), 1.0)
+    lo = centres.min(axis=0)
+    span = centres.max(axis=0) - lo
+    q = np.floor((centres - lo) / span * ((1 << 21) - 1)).astype(np.uint64)
+    code = np.zeros(el.n, np.uint64)
+    for bit in range(20, -1, -1):  # Z-order: the coordinates' bits interleaved, top first
+        for c in range(3):
+            code = (code << np.uint64(1)) | ((q[:, c] >> np.uint64(bit)) & np.uint64(1))
+    assert np.array_equal(_kernels.morton_codes(centres, lo, span, 21), code)
+    order = locality_order(centres, el.normals)
+    assert np.array_equal(np.sort(order), np.arange(el.n))
+    points, normals, degenerate, indptr, indices = _permuted(el, order)
+    assert np.array_equal(points, el.points[order]) and np.array_equal(normals, el.normals[order])
+    assert np.array_equal(degenerate, el.degenerate[order])
+    for a in (0, 17, el.n - 1):
+        assert sorted(order[indices[indptr[a]:indptr[a + 1]]]) == sorted(el.neighbours(order[a]))
 
 
 def test_2d_contacts_and_point_clouds_use_the_same_engine():

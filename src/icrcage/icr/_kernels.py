@@ -298,6 +298,163 @@ def reference_update_a(a_ptr, a_word, a_bits, adj_ptr, adj_idx, w):
 
 
 # --------------------------------------------------------------------------------------------
+# cpu back-end: the set-up (element order, bounds), one pass each instead of numpy temporaries
+# --------------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def element_spheres(points):
+    """Each element's centroid and the radius of the sphere about it covering its extreme points.
+
+    The centroid is :attr:`Elements.centres`' ``points.mean(axis=1)`` bit for bit (the points
+    summed in order, then divided by their number): the opening's exact test uses it.
+
+    Parameters
+    ----------
+    points : (n, k, d) float64
+
+    Returns
+    -------
+    centres : (n, d) float64
+    radii : (n,) float64
+    """
+    n, k_a, d = points.shape
+    centres = np.empty((n, d))
+    radii = np.empty(n)
+    for i in range(n):
+        for c in range(d):
+            acc = points[i, 0, c]
+            for u in range(1, k_a):
+                acc += points[i, u, c]
+            centres[i, c] = acc / k_a
+        r2 = 0.0
+        for u in range(k_a):
+            s = 0.0
+            for c in range(d):
+                dc = points[i, u, c] - centres[i, c]
+                s += dc * dc
+            r2 = max(r2, s)
+        radii[i] = np.sqrt(r2)
+    return centres, radii
+
+
+@njit(cache=True)
+def group_bounds(centres, radii, normals, degenerate, size):
+    """Bounding spheres and normal cones of groups of ``size`` consecutive elements.
+
+    Parameters
+    ----------
+    centres, radii : (n, d), (n,) float64
+      Bounding sphere of each element's extreme points.
+    normals : (n, d) float64
+    degenerate : (n,) bool
+    size : int
+
+    Returns
+    -------
+    centre : (g, d) float64
+    radius : (g,) float64
+      Covers the bounding spheres of the group's non-degenerate elements.
+    axis : (g, d) float64
+      Unit axis of the normal cone (zero where the normals cancel out or the group has no
+      non-degenerate element).
+    half : (g,) float64
+      Half-angle of the cone in radians (pi where the axis is undefined).
+    """
+    n, d = centres.shape
+    groups = (n + size - 1) // size
+    centre = np.zeros((groups, d))
+    radius = np.zeros(groups)
+    axis = np.zeros((groups, d))
+    half = np.full(groups, np.pi)
+    for g in range(groups):
+        lo = g * size
+        hi = min(n, lo + size)
+        count = 0
+        for i in range(lo, hi):
+            if not degenerate[i]:
+                count += 1
+                for c in range(d):
+                    centre[g, c] += centres[i, c]
+                    axis[g, c] += normals[i, c]
+        if count == 0:
+            for c in range(d):
+                axis[g, c] = 0.0
+            continue
+        for c in range(d):
+            centre[g, c] /= count
+        length = 0.0
+        for c in range(d):
+            length += axis[g, c] * axis[g, c]
+        length = np.sqrt(length)
+        ok = length > 1e-6
+        for c in range(d):
+            axis[g, c] = axis[g, c] / length if ok else 0.0
+        widest = 0.0
+        for i in range(lo, hi):
+            if degenerate[i]:
+                continue
+            dist = 0.0
+            cos = 0.0
+            for c in range(d):
+                dc = centres[i, c] - centre[g, c]
+                dist += dc * dc
+                cos += normals[i, c] * axis[g, c]
+            radius[g] = max(radius[g], np.sqrt(dist) + radii[i])
+            widest = max(widest, np.arccos(min(1.0, max(-1.0, cos))))
+        if ok:
+            half[g] = widest
+    return centre, radius, axis, half
+
+
+@njit(cache=True)
+def morton_codes(centres, lo, span, bits):
+    """(n,) uint64 Morton (Z-order) codes of points quantised to ``bits`` bits per coordinate
+    within the box ``lo``, ``lo + span`` (see :func:`icrcage.icr.engine.locality_order`)."""
+    n, d = centres.shape
+    top = float((1 << bits) - 1)
+    code = np.zeros(n, np.uint64)
+    q = np.empty(d, np.uint64)
+    for i in range(n):
+        for c in range(d):
+            q[c] = np.uint64(np.floor((centres[i, c] - lo[c]) / span[c] * top))
+        x = ZERO
+        for bit in range(bits - 1, -1, -1):
+            for c in range(d):
+                x = (x << U1) | ((q[c] >> np.uint64(bit)) & U1)
+        code[i] = x
+    return code
+
+
+@njit(cache=True)
+def permute_elements(points, normals, degenerate, indptr, indices, order):
+    """The elements renumbered so that new element ``a`` is old element ``order[a]``: their
+    points, normals, degenerate flags and adjacency (compressed rows, renumbered)."""
+    n = order.shape[0]
+    inv = np.empty(n, np.int64)
+    for a in range(n):
+        inv[order[a]] = a
+    new_ptr = np.zeros(n + 1, np.int64)
+    for a in range(n):
+        i = order[a]
+        new_ptr[a + 1] = new_ptr[a] + indptr[i + 1] - indptr[i]
+    new_idx = np.empty(new_ptr[n], np.int64)
+    new_points = np.empty((n,) + points.shape[1:])
+    new_normals = np.empty((n, normals.shape[1]))
+    new_degenerate = np.empty(n, np.bool_)
+    for a in range(n):
+        i = order[a]
+        new_points[a] = points[i]
+        new_normals[a] = normals[i]
+        new_degenerate[a] = degenerate[i]
+        p = new_ptr[a]
+        for q in range(indptr[i], indptr[i + 1]):
+            new_idx[p] = inv[indices[q]]
+            p += 1
+    return new_points, new_normals, new_degenerate, new_ptr, new_idx
+
+
+# --------------------------------------------------------------------------------------------
 # cpu back-end: S^0 with conservative pruning, then erosion of the pair matrix
 # --------------------------------------------------------------------------------------------
 

@@ -304,16 +304,13 @@ def locality_order(centres: np.ndarray, normals: np.ndarray | None = None) -> np
     order : (n,) int64
       ``order[a]`` is the original index of the a-th point (stable on ties).
     """
-    centres = np.asarray(centres, dtype=np.float64)
+    from . import _kernels as k
+
+    centres = np.ascontiguousarray(centres, dtype=np.float64)
     n, d = centres.shape
-    bits = 63 // d
     lo = centres.min(axis=0)
     span = np.maximum(centres.max(axis=0) - lo, np.finfo(float).tiny)
-    q = np.floor((centres - lo) / span * ((1 << bits) - 1)).astype(np.uint64)
-    code = np.zeros(n, dtype=np.uint64)
-    for bit in range(bits - 1, -1, -1):
-        for c in range(d):
-            code = (code << np.uint64(1)) | ((q[:, c] >> np.uint64(bit)) & np.uint64(1))
+    code = k.morton_codes(centres, lo, span, 63 // d)
     if normals is None:
         return np.argsort(code, kind="stable").astype(np.int64)
     normals = np.asarray(normals, dtype=np.float64)
@@ -324,56 +321,10 @@ def locality_order(centres: np.ndarray, normals: np.ndarray | None = None) -> np
 
 def _permuted(el: Elements, order: np.ndarray):
     """Elements renumbered so that new element a is old element order[a]."""
-    inv = np.empty_like(order)
-    inv[order] = np.arange(order.size)
-    deg = np.diff(el.indptr)[order]
-    indptr = np.concatenate([[0], np.cumsum(deg)]).astype(np.int64)
-    rows = np.repeat(order, deg)
-    offsets = np.arange(indptr[-1]) - np.repeat(indptr[:-1], deg)
-    indices = inv[el.indices[el.indptr[rows] + offsets]]
-    return (np.ascontiguousarray(el.points[order]), np.ascontiguousarray(el.normals[order]),
-            np.ascontiguousarray(el.degenerate[order]), indptr, indices.astype(np.int64))
+    from . import _kernels as k
 
-
-def _group_bounds(centres, radii, normals, degenerate, size):
-    """Bounding spheres and normal cones of groups of ``size`` consecutive elements.
-
-    Parameters
-    ----------
-    centres, radii : (n, d), (n,) float64
-      Bounding sphere of each element's extreme points.
-    normals : (n, d) float64
-    degenerate : (n,) bool
-    size : int
-
-    Returns
-    -------
-    centre : (g, d) float64
-    radius : (g,) float64
-      Covers the bounding spheres of the group's non-degenerate elements.
-    axis : (g, d) float64
-      Unit axis of the normal cone (zero where the normals cancel out).
-    half : (g,) float64
-      Half-angle of the cone in radians (pi where the axis is undefined).
-    """
-    n, d = centres.shape
-    groups = -(-n // size)
-    pad = groups * size - n
-    good = np.r_[~degenerate, np.zeros(pad, bool)].reshape(groups, size)
-    c = np.r_[centres, np.zeros((pad, d))].reshape(groups, size, d)
-    r = np.r_[radii, np.zeros(pad)].reshape(groups, size)
-    nrm = np.r_[normals, np.zeros((pad, d))].reshape(groups, size, d)
-    count = np.maximum(good.sum(axis=1), 1)
-    centre = (c * good[..., None]).sum(axis=1) / count[:, None]
-    dist = np.sqrt(((c - centre[:, None, :]) ** 2).sum(axis=2)) + r
-    radius = np.where(good, dist, 0.0).max(axis=1)
-    axis = (nrm * good[..., None]).sum(axis=1)
-    length = np.sqrt((axis * axis).sum(axis=1))
-    ok = length > 1e-6
-    axis = np.where(ok[:, None], axis / np.where(ok, length, 1.0)[:, None], 0.0)
-    cosines = np.clip((nrm * axis[:, None, :]).sum(axis=2), -1.0, 1.0)
-    half = np.where(ok, np.where(good, np.arccos(cosines), 0.0).max(axis=1), np.pi)
-    return np.ascontiguousarray(centre), radius, np.ascontiguousarray(axis), half
+    return k.permute_elements(el.points, el.normals, el.degenerate, el.indptr, el.indices,
+                              order)
 
 
 def _reject_bounds(half, theta):
@@ -449,10 +400,9 @@ def stable_pairs_cpu(points, normals, degenerate, theta_deg, cos2, threads, max2
     from . import _kernels as k
 
     n = points.shape[0]
-    centres = points.mean(axis=1)
-    radii = np.sqrt(((points - centres[:, None, :]) ** 2).sum(axis=2)).max(axis=1)
-    b_centre, b_radius, b_axis, b_half = _group_bounds(centres, radii, normals, degenerate, 64)
-    g_centre, g_radius, g_axis, g_half = _group_bounds(centres, radii, normals, degenerate, 8)
+    centres, radii = k.element_spheres(points)
+    b_centre, b_radius, b_axis, b_half = k.group_bounds(centres, radii, normals, degenerate, 64)
+    g_centre, g_radius, g_axis, g_half = k.group_bounds(centres, radii, normals, degenerate, 8)
     theta = math.radians(theta_deg) + PRUNE_MARGIN
     theta_acc = math.radians(theta_deg) - PRUNE_MARGIN
     b_cos_pair, b_cos_dir, b_sin_dir = _reject_bounds(b_half, theta)
@@ -509,7 +459,7 @@ def _run_cpu(el: Elements, theta_deg, cos2, threads, limit, found=None, max2=mat
 
     t0 = time.perf_counter()
     n = el.n
-    order = locality_order(el.centres, el.normals)
+    order = locality_order(k.element_spheres(el.points)[0], el.normals)
     points, normals, degenerate, adj_ptr, adj_idx = _permuted(el, order)
     pairs, mask, scratch, s_mask = stable_pairs_cpu(points, normals, degenerate, theta_deg, cos2,
                                                     threads, max2)
