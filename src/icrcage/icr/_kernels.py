@@ -661,9 +661,10 @@ def _lane_verdicts(a, start, stop, lanes, points, normals, centres, radii, cos_p
 def _group_lanes(a, g0, g1, glanes, normals, centres, radii, cos_dir, sin_dir, opening, max_open):
     """:func:`_may_pass` (and, with the opening, not :func:`_beyond`) of element ``a`` and the
     groups ``g0 <= g < g1`` (at most 8, one block) at once, in 3 dimensions, in the same
-    arithmetic without a branch per group (``glanes``: (10, groups) float64, the groups'
-    centres' coordinates, their axes', their radii, ``grp_cos_pair``, ``grp_cos_dir`` and
-    ``grp_sin_dir`` as rows).
+    arithmetic without a branch per group (``glanes``: (12, groups) float64, the groups'
+    centres' coordinates, their axes', their radii, ``grp_cos_pair``, ``grp_cos_dir``,
+    ``grp_sin_dir``, ``grp_cos_acc`` and ``grp_sin_acc`` as rows; the last two serve
+    :func:`_tile_accepts`).
 
     Returns
     -------
@@ -720,10 +721,10 @@ def _group_lanes(a, g0, g1, glanes, normals, centres, radii, cos_dir, sin_dir, o
 def _tile_accepts(rg, g0, g1, glanes, opening, max_open):
     """The accept test of :func:`_must_pass` with row group ``rg``'s sphere and normal cone in
     place of one element's, for the groups ``g0 <= g < g1`` (``g0 > rg``, at most 8, one block)
-    at once, without a branch per group (``glanes`` as in :func:`_group_lanes`, with
-    ``grp_cos_acc`` and ``grp_sin_acc`` as rows 10 and 11): D within theta'' - beta_R - delta
-    of +-axis_R and theta'' - beta_B - delta of +-axis_B, with opposite signs, so that every
-    pair of the 8 x 8 is in S^0 (with the opening, every pair within it: :func:`_within`).
+    at once, without a branch per group (``glanes`` as in :func:`_group_lanes`): D within
+    theta'' - beta_R - delta of +-axis_R and theta'' - beta_B - delta of +-axis_B, with opposite
+    signs, so that every pair of the 8 x 8 is in S^0 (with the opening, every pair within it:
+    :func:`_within`).
 
     Returns
     -------
@@ -888,6 +889,9 @@ def s0_upper_pruned(points, normals, degenerate, centres, radii, lanes, glanes, 
       In 3 dimensions, the centres' coordinates, the normals', the radii and the first extreme
       point's coordinates as rows (the pairs of a group are tested in vector lanes,
       :func:`_lane_verdicts`); (10, 0) otherwise.
+    glanes : (12, ceil(n / 8)) float64
+      In 3 dimensions, the groups' bounds as rows (:func:`_group_lanes`, :func:`_tile_accepts`);
+      (12, 0) otherwise.
     blk_centre, blk_radius : (w, d), (w,) float64
       Bounding sphere of each block (covering its elements' spheres); ``grp_*`` the same for the
       groups of 8, (ceil(n / 8), ...).
