@@ -561,6 +561,33 @@ def _pair_verdict(a, b, normals, centres, radii, cos_dir, sin_dir, cos_acc, sin_
 
 
 @njit(inline="always", cache=True)
+def _lane_terms(ax, ay, az, nx, ny, nz, cx, cy, cz, ux, uy, uz):
+    """The centre terms of the lane kernels, in 3 dimensions, for a sphere at (ax, ay, az) with
+    direction n and one at (cx, cy, cz) with direction u: -n . u, |D|^2, D . n and D . u for
+    D = c - a, each summed over the coordinates in order (as :func:`_centre_terms` does)."""
+    dot_n = 0.0
+    dot_n -= nx * ux
+    dot_n -= ny * uy
+    dot_n -= nz * uz
+    dx = cx - ax
+    dy = cy - ay
+    dz = cz - az
+    dist2 = 0.0
+    dist2 += dx * dx
+    dist2 += dy * dy
+    dist2 += dz * dz
+    dot_a = 0.0
+    dot_a += dx * nx
+    dot_a += dy * ny
+    dot_a += dz * nz
+    dot_u = 0.0
+    dot_u += dx * ux
+    dot_u += dy * uy
+    dot_u += dz * uz
+    return dot_n, dist2, dot_a, dot_u
+
+
+@njit(inline="always", cache=True)
 def _lane_verdicts(a, start, stop, lanes, points, normals, centres, radii, cos_pair, cos_dir,
                    sin_dir, cos_acc, sin_acc, max2, cos2):
     """The per-pair tests of :func:`s0_upper_pruned` for element ``a`` against the elements
@@ -598,25 +625,8 @@ def _lane_verdicts(a, start, stop, lanes, points, normals, centres, radii, cos_p
         bx = lanes[3, b]
         by = lanes[4, b]
         bz = lanes[5, b]
-        dn = 0.0
-        dn -= nx * bx
-        dn -= ny * by
-        dn -= nz * bz
-        dx = lanes[0, b] - ax
-        dy = lanes[1, b] - ay
-        dz = lanes[2, b] - az
-        dist2 = 0.0
-        dist2 += dx * dx
-        dist2 += dy * dy
-        dist2 += dz * dz
-        dot_a = 0.0
-        dot_a += dx * nx
-        dot_a += dy * ny
-        dot_a += dz * nz
-        dot_b = 0.0
-        dot_b += dx * bx
-        dot_b += dy * by
-        dot_b += dz * bz
+        dn, dist2, dot_a, dot_b = _lane_terms(ax, ay, az, nx, ny, nz, lanes[0, b], lanes[1, b],
+                                              lanes[2, b], bx, by, bz)
         reach = ra + lanes[6, b]
         reach2 = reach * reach
         clear = dist2 > reach2 * CLEAR
@@ -630,26 +640,11 @@ def _lane_verdicts(a, start, stop, lanes, points, normals, centres, radii, cos_p
         acc = cos_acc * far + sin_acc * reach
         accept = (clear & (dot_a * dot_b < 0.0) & (reach2 < sin_acc2 * dist2) & (abs_a > acc)
                   & (abs_b > acc))
-        # fc_elements' first test (u = v = 0), its expression term by term
-        qx = lanes[7, b]
-        qy = lanes[8, b]
-        qz = lanes[9, b]
-        ex = qx - px
-        ey = qy - py
-        ez = qz - pz
-        s_a = 0.0
-        s_a += ex * nx
-        s_a += ey * ny
-        s_a += ez * nz
-        s_b = 0.0
-        s_b += (px - qx) * bx
-        s_b += (py - qy) * by
-        s_b += (pz - qz) * bz
-        l2 = 0.0
-        l2 += ex * ex
-        l2 += ey * ey
-        l2 += ez * ez
-        first = fc_points(s_a, s_b, l2, cos2)
+        # fc_elements' first test (u = v = 0), its expression term by term: s_a = (q - p) . n_a,
+        # l2 = |q - p|^2, and s_b = (p - q) . n_b, the exact negation of (q - p) . n_b
+        _, l2, s_a, minus_s_b = _lane_terms(px, py, pz, nx, ny, nz, lanes[7, b], lanes[8, b],
+                                            lanes[9, b], bx, by, bz)
+        first = fc_points(s_a, -minus_s_b, l2, cos2)
         shift = np.uint64(b & 63)
         out = np.uint64(reject | (first ^ True)) ^ U1
         accepted |= (np.uint64(accept) & out) << shift
@@ -680,28 +675,9 @@ def _group_lanes(a, g0, g1, glanes, normals, centres, radii, cos_dir, sin_dir, o
     ra = radii[a]
     may = ZERO
     for g in range(g0, g1):
-        ux = glanes[3, g]
-        uy = glanes[4, g]
-        uz = glanes[5, g]
-        dot_n = 0.0
-        dot_n -= nx * ux
-        dot_n -= ny * uy
-        dot_n -= nz * uz
-        dx = glanes[0, g] - ax
-        dy = glanes[1, g] - ay
-        dz = glanes[2, g] - az
-        dist2 = 0.0
-        dist2 += dx * dx
-        dist2 += dy * dy
-        dist2 += dz * dz
-        dot_a = 0.0
-        dot_a += dx * nx
-        dot_a += dy * ny
-        dot_a += dz * nz
-        dot_y = 0.0
-        dot_y += dx * ux
-        dot_y += dy * uy
-        dot_y += dz * uz
+        dot_n, dist2, dot_a, dot_y = _lane_terms(ax, ay, az, nx, ny, nz, glanes[0, g],
+                                                 glanes[1, g], glanes[2, g], glanes[3, g],
+                                                 glanes[4, g], glanes[5, g])
         g_radius = glanes[6, g]
         g_cos_dir = glanes[8, g]
         reach = ra + g_radius
@@ -744,24 +720,9 @@ def _tile_accepts(rg, g0, g1, glanes, opening, max_open):
     if r_cos < -1.5:
         return whole
     for g in range(g0, g1):
-        vx = glanes[3, g]
-        vy = glanes[4, g]
-        vz = glanes[5, g]
-        dx = glanes[0, g] - cx
-        dy = glanes[1, g] - cy
-        dz = glanes[2, g] - cz
-        dist2 = 0.0
-        dist2 += dx * dx
-        dist2 += dy * dy
-        dist2 += dz * dz
-        dot_r = 0.0
-        dot_r += dx * ux
-        dot_r += dy * uy
-        dot_r += dz * uz
-        dot_y = 0.0
-        dot_y += dx * vx
-        dot_y += dy * vy
-        dot_y += dz * vz
+        _, dist2, dot_r, dot_y = _lane_terms(cx, cy, cz, ux, uy, uz, glanes[0, g], glanes[1, g],
+                                             glanes[2, g], glanes[3, g], glanes[4, g],
+                                             glanes[5, g])
         g_radius = glanes[6, g]
         g_cos = glanes[10, g]
         g_sin = glanes[11, g]
