@@ -1254,7 +1254,7 @@ def mask_shape(n: int) -> tuple[int, int]:
 @njit(inline="always", cache=True)
 def _grow_rings(blk, live, adj_ptr, adj_idx, prev_v, prev_b, prev_ptr, prev_len, cur_v, cur_b,
                 cur_ptr, cur_len, nxt_v, nxt_b, nxt_ptr, nxt_len, nxt_cap, mark, acc, touched,
-                planes, counts):
+                counts):
     """The rings at adjacency distance h + 1 of the 64 elements of block ``blk`` at once, from
     their rings at h and h - 1 (a breadth-first search from 64 sources in one word per element).
 
@@ -1265,14 +1265,16 @@ def _grow_rings(blk, live, adj_ptr, adj_idx, prev_v, prev_b, prev_ptr, prev_len,
     current ring that lies in neither (BFS layers: B_{h+1}(a) = B_h(a) plus that ring), grown
     only for the bits of ``live`` (uint64): the others get none. The consecutive elements of a
     block lie close together (Morton order), so their rings overlap and one pass over the
-    union's entries grows all 64: this costs about the length of one ring, not of 64.
+    union's entries grows all 64; they overlap less as h grows (the ~20k sphere at h = 14: 1.3
+    bits an entry, a block spanning a median 23 adjacency steps), which is why an entry's bits
+    are counted one by one.
 
     The new list is written at ``nxt_ptr[blk]`` (room for ``nxt_cap``-many entries, the sum of
     the degrees of the current list's elements, computed one level before); ``nxt_cap[blk]``
     then receives the room the list after it needs. ``counts`` (64,) int64 receives the length
-    of each element's new ring (its bit ``c``). ``mark`` and ``acc`` (n,) uint64,
-    ``touched`` (n,) int64 and ``planes`` (64,) uint64 are per-thread scratch; ``mark`` and
-    ``acc`` are zero on entry and on return.
+    of each element's new ring (its bit ``c``). ``mark`` and ``acc`` (n,) uint64 and
+    ``touched`` (n + 1,) int64 are per-thread scratch; ``mark`` and ``acc`` are zero on entry
+    and on return.
 
     Returns
     -------
@@ -1295,14 +1297,14 @@ def _grow_rings(blk, live, adj_ptr, adj_idx, prev_v, prev_b, prev_ptr, prev_len,
         x = cur_v[p]
         for q in range(adj_ptr[x], adj_ptr[x + 1]):
             y = adj_idx[q]
-            if acc[y] == ZERO:
-                touched[nt] = y
-                nt += 1
-            acc[y] |= bits
-    # the ring lengths in a bit-sliced counter: bit c of planes[j] is bit j of element c's count
-    for j in range(planes.shape[0]):
-        planes[j] = ZERO
-    top = 0
+            # appended at every visit, kept at the first: no branch to mispredict (the same
+            # for the entries below; the list has room for every visit)
+            seen = acc[y]
+            touched[nt] = y
+            nt += seen == ZERO
+            acc[y] = seen | bits
+    for c in range(64):
+        counts[c] = 0
     out = nxt_ptr[blk]
     m = 0
     room = 0
@@ -1310,26 +1312,15 @@ def _grow_rings(blk, live, adj_ptr, adj_idx, prev_v, prev_b, prev_ptr, prev_len,
         y = touched[t]
         bits = acc[y] & ~mark[y]
         acc[y] = ZERO
-        if bits != ZERO:
-            nxt_v[out + m] = y
-            nxt_b[out + m] = bits
-            m += 1
-            room += adj_ptr[y + 1] - adj_ptr[y]
-            j = 0
-            while bits != ZERO:
-                carry = planes[j] & bits
-                planes[j] ^= bits
-                bits = carry
-                j += 1
-            if j > top:
-                top = j
-    for c in range(64):
-        counts[c] = 0
-    for j in range(top):
-        plane = planes[j]
-        while plane != ZERO:
-            counts[_ctz(plane)] += 1 << j
-            plane &= plane - U1
+        nxt_v[out + m] = y
+        nxt_b[out + m] = bits
+        kept = bits != ZERO
+        m += kept
+        room += (adj_ptr[y + 1] - adj_ptr[y]) * kept
+        # an entry holds 1.3 bits on average (the sphere at h = 14): one step per bit
+        while bits != ZERO:
+            counts[_ctz(bits)] += 1
+            bits &= bits - U1
     for p in range(p0, p1):
         mark[prev_v[p]] = ZERO
     for p in range(c0, c1):
@@ -1469,9 +1460,8 @@ def level_rows(src, src_mask, erode, pairs, mask, size, order, top_size, top_bit
         cand = np.empty(mw, np.uint64)
         mark = np.zeros(n, np.uint64)
         acc = np.zeros(n, np.uint64)
-        touched = np.empty(n, np.int64)
+        touched = np.empty(n + 1, np.int64)
         counts = np.empty(64, np.int64)
-        planes = np.empty(64, np.uint64)
         while True:
             blk = _next_chunk(counter)
             if blk >= blocks:
@@ -1498,7 +1488,7 @@ def level_rows(src, src_mask, erode, pairs, mask, size, order, top_size, top_bit
             else:
                 _grow_rings(blk, live, adj_ptr, adj_idx, prev_v, prev_b, prev_ptr, prev_len,
                             cur_v, cur_b, cur_ptr, cur_len, nxt_v, nxt_b, nxt_ptr, nxt_len,
-                            nxt_cap, mark, acc, touched, planes, counts)
+                            nxt_cap, mark, acc, touched, counts)
             for i in range(r0, r1):
                 if (live >> np.uint64(i & 63)) & U1:
                     size_next[i] = size[i] + counts[i & 63]
