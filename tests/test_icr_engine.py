@@ -279,7 +279,7 @@ def test_transpose_kernel_matches_numpy(n, union):
 def test_cpu_set_up_kernels_match_their_numpy_definitions(banana_2k):
     """The cpu back-end's set-up (compiled): centroids bit for bit those of Elements.centres (the
     opening's exact test uses them), spheres and normal cones that cover their elements, the
-    Morton order, the renumbered elements and adjacency."""
+    element order, the renumbered elements and adjacency."""
     from icrcage.icr.engine import _permuted, locality_order
 
     el = from_mesh(*banana_2k)
@@ -298,14 +298,6 @@ def test_cpu_set_up_kernels_match_their_numpy_definitions(banana_2k):
         angle = np.arccos(np.clip((el.normals * axis[g]).sum(axis=1), -1.0, 1.0))
         assert (angle[good] <= half[g][good] + 1e-12).all()
         assert np.allclose(np.linalg.norm(axis, axis=1), 1.0)
-    lo = centres.min(axis=0)
-    span = centres.max(axis=0) - lo
-    q = np.floor((centres - lo) / span * ((1 << 21) - 1)).astype(np.uint64)
-    code = np.zeros(el.n, np.uint64)
-    for bit in range(20, -1, -1):  # Z-order: the coordinates' bits interleaved, top first
-        for c in range(3):
-            code = (code << np.uint64(1)) | ((q[:, c] >> np.uint64(bit)) & np.uint64(1))
-    assert np.array_equal(_kernels.morton_codes(centres, lo, span, 21), code)
     order = locality_order(centres, el.normals)
     assert np.array_equal(np.sort(order), np.arange(el.n))
     points, normals, degenerate, indptr, indices = _permuted(el, order)
@@ -313,6 +305,48 @@ def test_cpu_set_up_kernels_match_their_numpy_definitions(banana_2k):
     assert np.array_equal(degenerate, el.degenerate[order])
     for a in (0, 17, el.n - 1):
         assert sorted(order[indices[indptr[a]:indptr[a + 1]]]) == sorted(el.neighbours(order[a]))
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_bisection_order_cells_are_compact(d):
+    """The k-d tree order keeps each segment's points in place, is a permutation, the same
+    on every call, and its aligned groups of 8 and blocks of 64 are compact: on a grid of
+    unit spacing a cell of m points spans at most 2.5 m^(1/d) spacings (a square or cube of m
+    points spans ~1.2 m^(1/d); the splits of a square run along a diagonal, into triangles)."""
+    side = 64 if d == 2 else 16
+    grid = np.stack(np.meshgrid(*[np.arange(side, dtype=float)] * d, indexing="ij"), -1)
+    points = grid.reshape(-1, d) + np.random.default_rng(0).normal(0, 1e-3, (side ** d, d))
+    n = points.shape[0]
+    shuffled = np.random.default_rng(1).permutation(n).astype(np.int64)
+    # two segments (the first not a multiple of 64): each keeps its points
+    bounds = np.array([0, 1000, n], np.int64)
+    split = shuffled.copy()
+    _kernels.bisection_order(points, split, bounds)
+    assert [set(split[a:b]) for a, b in zip(bounds[:-1], bounds[1:])] == [
+        set(shuffled[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]
+    # one segment: a permutation, the same on every call, compact cells
+    whole = np.array([0, n], np.int64)
+    first, again = shuffled.copy(), shuffled.copy()
+    _kernels.bisection_order(points, first, whole)
+    _kernels.bisection_order(points, again, whole)
+    assert np.array_equal(first, again)
+    assert np.array_equal(np.sort(first), np.arange(n))
+    for size in (8, 64):
+        widest = 2.5 * size ** (1 / d)  # a shuffled order's cells span ~the whole grid
+        for g in range(n // size):
+            cell = points[first[g * size:(g + 1) * size]]
+            assert np.linalg.norm(np.ptp(cell, axis=0)) <= widest, (size, g)
+
+
+def test_bisection_order_with_ties():
+    """Points at one place (every projection ties) and in two places: still a permutation."""
+    for points in (np.zeros((300, 3)), np.repeat([[0.0, 0.0], [1.0, 0.0]], 150, axis=0)):
+        n = points.shape[0]
+        idx = np.arange(n, dtype=np.int64)
+        _kernels.bisection_order(points, idx, np.array([0, n], np.int64))
+        assert np.array_equal(np.sort(idx), np.arange(n))
+    # the two places split at 128 and 192: the first 128 at one place
+    assert (points[idx[:128]] == points[idx[0]]).all()
 
 
 def test_2d_contacts_and_point_clouds_use_the_same_engine():

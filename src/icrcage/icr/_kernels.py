@@ -407,23 +407,164 @@ def group_bounds(centres, radii, normals, degenerate, size):
     return centre, radius, axis, half
 
 
-@njit(cache=True)
-def morton_codes(centres, lo, span, bits):
-    """(n,) uint64 Morton (Z-order) codes of points quantised to ``bits`` bits per coordinate
-    within the box ``lo``, ``lo + span`` (see :func:`icrcage.icr.engine.locality_order`)."""
-    n, d = centres.shape
-    top = float((1 << bits) - 1)
-    code = np.zeros(n, np.uint64)
-    q = np.empty(d, np.uint64)
-    for i in range(n):
+#: Power-iteration steps of a split's direction (:func:`_principal_axis`).
+POWER_STEPS = 8
+
+
+@njit(inline="always", cache=True)
+def _principal_axis(centres, idx, start, stop, mean, cov, axis, nxt):
+    """The direction of largest spread of ``centres[idx[start:stop]]`` into ``axis`` (d,) and
+    their mean into ``mean``: the covariance's leading eigenvector by power iteration from the
+    coordinate axis of largest variance, estimated on at most ~256 of the points (evenly
+    strided; the split needs a good direction, not the eigenvector). Where the two leading
+    eigenvalues are close it may end between their eigenvectors, which spreads the points
+    about as well."""
+    d = centres.shape[1]
+    stride = max(1, (stop - start) >> 8)
+    m = 0
+    for c in range(d):
+        mean[c] = 0.0
+    for t in range(start, stop, stride):
+        m += 1
         for c in range(d):
-            q[c] = np.uint64(np.floor((centres[i, c] - lo[c]) / span[c] * top))
-        x = ZERO
-        for bit in range(bits - 1, -1, -1):
+            mean[c] += centres[idx[t], c]
+    for c in range(d):
+        mean[c] /= m
+    for c in range(d):
+        for e in range(d):
+            cov[c, e] = 0.0
+    for t in range(start, stop, stride):
+        i = idx[t]
+        for c in range(d):
+            dc = centres[i, c] - mean[c]
+            for e in range(c, d):
+                cov[c, e] += dc * (centres[i, e] - mean[e])
+    widest = 0
+    for c in range(d):
+        for e in range(c):
+            cov[c, e] = cov[e, c]
+        if cov[c, c] > cov[widest, widest]:
+            widest = c
+    for c in range(d):
+        axis[c] = 0.0
+    axis[widest] = 1.0
+    for _ in range(POWER_STEPS):
+        norm = 0.0
+        for c in range(d):
+            x = 0.0
+            for e in range(d):
+                x += cov[c, e] * axis[e]
+            nxt[c] = x
+            norm += x * x
+        if norm == 0.0:  # all points at one place: any direction
+            return
+        norm = np.sqrt(norm)
+        for c in range(d):
+            axis[c] = nxt[c] / norm
+
+
+@njit(inline="always", cache=True)
+def _partition(key, idx, lo, hi, pivot, inclusive):
+    """Move the entries of ``key[lo:hi]`` (and ``idx`` alike) below ``pivot`` (at most
+    ``pivot`` when ``inclusive``) to the front; returns where the others begin. Branch-free
+    (Lomuto's scheme, a swap at every step): the comparisons of a split are unpredictable."""
+    store = lo
+    for i in range(lo, hi):
+        kv = key[i]
+        iv = idx[i]
+        front = (kv <= pivot) if inclusive else (kv < pivot)
+        key[i] = key[store]
+        idx[i] = idx[store]
+        key[store] = kv
+        idx[store] = iv
+        store += front
+    return store
+
+
+@njit(inline="always", cache=True)
+def _select(key, idx, start, stop, kth):
+    """Reorder ``key[start:stop]`` and ``idx`` alike so that no key before ``kth`` is larger
+    than one from ``kth`` on (quickselect, median-of-three pivots: deterministic)."""
+    lo = start
+    hi = stop
+    while hi - lo > 1:
+        a, b, c = key[lo], key[(lo + hi) >> 1], key[hi - 1]
+        pivot = max(min(a, b), min(max(a, b), c))
+        cut = _partition(key, idx, lo, hi, pivot, False)
+        if cut == lo:  # the pivot is the least key: split off the keys equal to it
+            cut = _partition(key, idx, lo, hi, pivot, True)
+            if kth < cut:
+                return
+        if kth < cut:
+            hi = cut
+        else:
+            lo = cut
+
+
+@njit(inline="always", cache=True)
+def _bisect_segment(centres, idx, key, first, last):
+    """:func:`bisection_order` of ``idx[first:last]`` (``key``: (n,) float scratch, this
+    segment's part only)."""
+    d = centres.shape[1]
+    mean = np.empty(d)
+    cov = np.empty((d, d))
+    axis = np.empty(d)
+    nxt = np.empty(d)
+    stack = np.empty((2 * (last - first) + 2, 2), np.int64)
+    stack[0, 0] = first
+    stack[0, 1] = last
+    top = 1
+    while top > 0:
+        top -= 1
+        start = stack[top, 0]
+        stop = stack[top, 1]
+        q = 64
+        split = ((start + stop + q) // (2 * q)) * q  # the multiple of q nearest the middle
+        if split <= start or split >= stop:
+            lo_q = (start // q + 1) * q  # the first multiple of q inside, if any
+            if lo_q < stop:
+                split = lo_q if split <= start else ((stop - 1) // q) * q
+            else:
+                q = 8
+                split = ((start + stop + q) // (2 * q)) * q
+                if split <= start or split >= stop:
+                    lo_q = (start // q + 1) * q
+                    if lo_q >= stop:
+                        continue  # within one group of 8: a leaf
+                    split = lo_q if split <= start else ((stop - 1) // q) * q
+        _principal_axis(centres, idx, start, stop, mean, cov, axis, nxt)
+        for t in range(start, stop):
+            i = idx[t]
+            x = 0.0
             for c in range(d):
-                x = (x << U1) | ((q[c] >> np.uint64(bit)) & U1)
-        code[i] = x
-    return code
+                x += (centres[i, c] - mean[c]) * axis[c]
+            key[t] = x
+        _select(key, idx, start, stop, split)
+        stack[top, 0] = start
+        stack[top, 1] = split
+        stack[top + 1, 0] = split
+        stack[top + 1, 1] = stop
+        top += 2
+
+
+@njit(parallel=True, cache=True)
+def bisection_order(centres, idx, bounds):
+    """Recursive bisection of point sets along their direction of largest spread (a
+    principal-axis k-d tree), in place.
+
+    Each segment ``idx[bounds[s]:bounds[s + 1]]`` (int64 indices into ``centres`` (n, d) float)
+    is split in two at a position that is a multiple of 64 when one lies strictly inside it
+    (else of 8; the one nearest its middle), by the points' projections on their principal
+    axis, and both halves again, until no multiple of 8 lies inside. Every aligned block of 64
+    and group of 8 within a segment is then one cell of the tree: compact in space, which is
+    what the S^0 bounds of blocks and groups and the balls' rings of a block profit from
+    (see :func:`icrcage.icr.engine.locality_order`).
+    """
+    key = np.empty(centres.shape[0])
+    # the segments (normal classes) in parallel, each with its own stack of (start, stop)
+    for s in prange(bounds.shape[0] - 1):
+        if bounds[s + 1] - bounds[s] > 1:
+            _bisect_segment(centres, idx, key, bounds[s], bounds[s + 1])
 
 
 @njit(cache=True)

@@ -282,15 +282,22 @@ def _run_reference(el: Elements, theta_deg, cos2, threads, limit, found=None, ma
 
 
 def locality_order(centres: np.ndarray, normals: np.ndarray | None = None) -> np.ndarray:
-    """A locality-preserving order of points: ascending Morton (Z-order) code, optionally within
-    classes of normal direction.
+    """A locality-preserving order of points: the leaves of a principal-axis k-d tree,
+    optionally within classes of normal direction.
 
     With ``normals``, the points are first split by the signed dominant axis of their normal
-    (2 d classes, the faces of a cube map), then Morton-ordered within each class. On thin walls
+    (2 d classes, the faces of a cube map), then ordered within each class. On thin walls
     (a cup, a can) a purely spatial order interleaves the inner and the outer wall, whose normals
     are opposite, and the normal cones of blocks of consecutive elements become useless for the
     S^0 bounds; the split keeps each block's normals together (measured on the YCB cup: median
     normal-cone half-angle of groups of 8 from 94 to 11 degrees).
+
+    Within a class the points are bisected recursively along their direction of largest
+    spread, at multiples of 64 and 8 (:func:`_kernels.bisection_order`): every block of 64
+    and group of 8 is a cell of the tree. Its cells are more compact than those of a Morton
+    (Z-order) curve, which jumps across its cells' borders: on the 11 ~20k meshes of the ICR
+    benchmark the balls' rings have 8-18 % fewer entries with it, and whole runs at 2 threads
+    take 3-24 % less time (median of 9 alternating with the Morton order).
 
     Parameters
     ----------
@@ -302,21 +309,24 @@ def locality_order(centres: np.ndarray, normals: np.ndarray | None = None) -> np
     Returns
     -------
     order : (n,) int64
-      ``order[a]`` is the original index of the a-th point (stable on ties).
+      ``order[a]`` is the original index of the a-th point (deterministic).
     """
     from . import _kernels as k
 
     centres = np.ascontiguousarray(centres, dtype=np.float64)
-    n, d = centres.shape
-    lo = centres.min(axis=0)
-    span = np.maximum(centres.max(axis=0) - lo, np.finfo(float).tiny)
-    code = k.morton_codes(centres, lo, span, 63 // d)
+    n = centres.shape[0]
     if normals is None:
-        return np.argsort(code, kind="stable").astype(np.int64)
-    normals = np.asarray(normals, dtype=np.float64)
-    axis = np.abs(normals).argmax(axis=1)
-    normal_class = 2 * axis + (normals[np.arange(n), axis] > 0)
-    return np.lexsort((code, normal_class)).astype(np.int64)
+        idx = np.arange(n, dtype=np.int64)
+        bounds = np.array([0, n], np.int64)
+    else:
+        normals = np.asarray(normals, dtype=np.float64)
+        axis = np.abs(normals).argmax(axis=1)
+        normal_class = 2 * axis + (normals[np.arange(n), axis] > 0)
+        idx = np.argsort(normal_class, kind="stable").astype(np.int64)
+        bounds = np.searchsorted(normal_class[idx], np.arange(2 * centres.shape[1] + 1))
+        bounds = bounds.astype(np.int64)
+    k.bisection_order(centres, idx, bounds)
+    return idx
 
 
 def _permuted(el: Elements, order: np.ndarray):
