@@ -1190,8 +1190,8 @@ def transpose_bits(src, src_mask, dst, dst_mask, nthreads, union=False, adjacenc
 
     Word masks: bit ``k`` of row ``i``'s mask (word ``k >> 6`` of ``mask[i]``, bit ``k & 63``) is
     set when word ``k`` of the row may be non-zero; every word whose bit is clear is zero. The rows
-    of the pair matrices are long but their partners fall into a few short runs (Morton order), so
-    the kernels visit only the masked words. ``src_mask`` skips empty 64 x 64 tiles; ``dst_mask``
+    of the pair matrices are long but their partners fall into a few short runs (the k-d tree
+    order), so the kernels visit only the masked words. ``src_mask`` skips empty 64 x 64 tiles; ``dst_mask``
     holds the old content of ``dst`` on entry (cleared here) and receives the new masks: exact
     (a row's bit for a tile only where its transposed word is non-zero, so that the level pass's
     erosion visits no word the transpose left empty); with ``union``, each row's own mask is
@@ -1248,7 +1248,7 @@ def _transpose_bits(src, src_mask, dst, dst_mask, nthreads, union, erode, adj_pt
                 s0 = xb << 6
                 s1 = min(n, s0 + 64)
                 # the tile's words first, then their erosion: a neighbour within the block-row
-                # is read from the tile (most are, in Morton order), and a zero word needs none
+                # is read from the tile (most are, in the k-d tree order), and a zero word needs none
                 nonzero = False
                 for r in range(64):
                     word = ZERO
@@ -1405,7 +1405,7 @@ def _grow_rings(blk, live, adj_ptr, adj_idx, prev_v, prev_b, prev_ptr, prev_len,
     an element appears once per list. The next ring of element ``a`` is every neighbour of its
     current ring that lies in neither (BFS layers: B_{h+1}(a) = B_h(a) plus that ring), grown
     only for the bits of ``live`` (uint64): the others get none. The consecutive elements of a
-    block lie close together (Morton order), so their rings overlap and one pass over the
+    block lie close together (a cell of the k-d tree order), so their rings overlap and one pass over the
     union's entries grows all 64; they overlap less as h grows (the ~20k sphere at h = 14: 1.3
     bits an entry, a block spanning a median 23 adjacency steps), which is why an entry's bits
     are counted one by one.
@@ -1643,7 +1643,7 @@ def set_threads(threads: int) -> int:
     The parallel kernels schedule their work themselves: each thread takes the next free chunk
     of rows (a block of 64 rows in the level pass and the transpose, ``ROW_CHUNK`` rows in
     :func:`row_masks`, ``S0_CHUNK`` row groups in
-    S^0) from an atomic counter until none is left. The work per row varies along the Morton
+    S^0) from an atomic counter until none is left. The work per row varies along the k-d tree
     order and falls along the upper triangle of S^0, and on a shared machine a thread may lose
     its core for a while: fixed shares (prange's halves, or rows t, t + T, ... as before) left
     the region waiting for the slower thread. Every chunk writes its own rows only, so the

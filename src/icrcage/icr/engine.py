@@ -15,8 +15,8 @@ Two back-ends give exactly the same result:
   the balls' BFS rings, grown for the elements that still have a partner. S^0 is decided with
   conservative bounds on blocks and groups of elements (skip a group, set it whole, or test its
   pairs), in slices with a progress line between them; rows stay bit-packed, in a
-  locality-preserving element order (Morton order of the centres within classes of normal
-  direction) so that the partners of an element fall into short runs of words, and word masks
+  locality-preserving element order (a principal-axis k-d tree of the centres within classes
+  of normal direction) so that the partners of an element fall into short runs of words, and word masks
   let every pass visit those runs only. Multi-threaded.
 
 Results are reported in the caller's element numbering. The best ICR maximises
