@@ -1405,10 +1405,11 @@ def _grow_rings(blk, live, adj_ptr, adj_idx, prev_v, prev_b, prev_ptr, prev_len,
     an element appears once per list. The next ring of element ``a`` is every neighbour of its
     current ring that lies in neither (BFS layers: B_{h+1}(a) = B_h(a) plus that ring), grown
     only for the bits of ``live`` (uint64): the others get none. The consecutive elements of a
-    block lie close together (a cell of the k-d tree order), so their rings overlap and one pass over the
-    union's entries grows all 64; they overlap less as h grows (the ~20k sphere at h = 14: 1.3
-    bits an entry, a block spanning a median 23 adjacency steps), which is why an entry's bits
-    are counted one by one.
+    block lie close together (a cell of the k-d tree order), so their rings overlap and one
+    pass over the union's entries grows all 64; they overlap less as h grows and as elements
+    leave ``live`` (a block of the ~20k sphere spans a median 17 adjacency steps, about the
+    radius of its late balls, h = 14 to 20), which is why an entry's bits are counted one by
+    one.
 
     The new list is written at ``nxt_ptr[blk]`` (room for ``nxt_cap``-many entries, the sum of
     the degrees of the current list's elements, computed one level before); ``nxt_cap[blk]``
