@@ -83,8 +83,7 @@ def heatmap_figure(table, info: dict, section: dict, path: Path) -> Path:
     grid[i, j] = table["score"].to_numpy(dtype=np.float64)
     grid[j, i] = grid[i, j]
     fig, ax = plt.subplots(figsize=(5.4, 4.6))
-    cmap = plt.cm.magma.copy()
-    cmap.set_bad((0.85, 0.85, 0.85))
+    cmap = plt.cm.magma.with_extremes(bad=(0.85, 0.85, 0.85))
     im = ax.imshow(np.ma.masked_invalid(grid), origin="lower", cmap=cmap, vmin=0, vmax=1,
                    interpolation="nearest" if len(table) < n * (n - 1) // 2 else "antialiased")
     fig.colorbar(im, ax=ax, label="partial-cage score")
