@@ -32,6 +32,11 @@ try:
 except ImportError as exc:  # pragma: no cover - numba is in the base lock
     raise ImportError("the ICR engine needs numba: install the project's environment.lock") from exc
 
+# the OpenMP layer first (the wait policy above is its setting): numba's default order tries TBB
+# first, and the lock's TBB is too old for numba, which then warns before falling back to OpenMP
+if "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:
+    numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]
+
 U1 = np.uint64(1)
 U63 = np.uint64(63)
 ZERO = np.uint64(0)
