@@ -507,6 +507,19 @@ def _select(key, idx, start, stop, kth):
 
 
 @njit(inline="always", cache=True)
+def _aligned_split(start, stop, q):
+    """The multiple of ``q`` strictly inside ``(start, stop)`` nearest their middle (the
+    nearest end's when the middle's is outside), or -1 when none lies inside."""
+    split = ((start + stop + q) // (2 * q)) * q
+    if start < split < stop:
+        return split
+    first = (start // q + 1) * q
+    if first >= stop:
+        return -1
+    return first if split <= start else ((stop - 1) // q) * q
+
+
+@njit(inline="always", cache=True)
 def _bisect_segment(centres, idx, key, first, last):
     """:func:`bisection_order` of ``idx[first:last]`` (``key``: (n,) float scratch, this
     segment's part only)."""
@@ -523,20 +536,11 @@ def _bisect_segment(centres, idx, key, first, last):
         top -= 1
         start = stack[top, 0]
         stop = stack[top, 1]
-        q = 64
-        split = ((start + stop + q) // (2 * q)) * q  # the multiple of q nearest the middle
-        if split <= start or split >= stop:
-            lo_q = (start // q + 1) * q  # the first multiple of q inside, if any
-            if lo_q < stop:
-                split = lo_q if split <= start else ((stop - 1) // q) * q
-            else:
-                q = 8
-                split = ((start + stop + q) // (2 * q)) * q
-                if split <= start or split >= stop:
-                    lo_q = (start // q + 1) * q
-                    if lo_q >= stop:
-                        continue  # within one group of 8: a leaf
-                    split = lo_q if split <= start else ((stop - 1) // q) * q
+        split = _aligned_split(start, stop, 64)
+        if split < 0:
+            split = _aligned_split(start, stop, 8)
+            if split < 0:
+                continue  # within one group of 8: a leaf
         _principal_axis(centres, idx, start, stop, mean, cov, axis, nxt)
         for t in range(start, stop):
             i = idx[t]
